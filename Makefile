@@ -29,9 +29,11 @@ venv:
 prerequisites:
 	@bash tools/prerequisites.sh
 
-# A clean _build every time: incremental builds do not re-execute pages.
+# A clean _build every time, so that every page is executed. The pages run first, one kernel per
+# core (tools/execute_pages.py), into the jupyter-cache the build then reads its outputs from.
 book: venv
 	rm -rf _build
+	$(PY) tools/execute_pages.py
 	$(BIN)/jupyter-book build . --builder html $(JB_STRICT)
 	@echo
 	@echo "The book is at $(CURDIR)/_build/html/index.html"

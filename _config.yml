@@ -22,7 +22,9 @@ exclude_patterns:
   - "**/.ipynb_checkpoints"
 
 execute:
-  execute_notebooks: force
+  # `make book` runs the pages first, in parallel (tools/execute_pages.py), into the build's
+  # jupyter-cache; the build reads their outputs from there (and runs any page it does not find).
+  execute_notebooks: cache
   timeout: 300
   stderr_output: warn
   raise_on_error: true

@@ -103,3 +103,29 @@ def test_every_module_the_package_imports_is_declared():
     third_party = imported - set(sys.stdlib_module_names) - {"magcal_lite"}
     missing = {m for m in third_party if provided_by.get(m, m) not in declared}
     assert not missing, f"imported by magcal_lite but not declared in pyproject.toml: {sorted(missing)}"
+
+
+def test_the_build_read_every_page_from_the_parallel_execution():
+    """tools/execute_pages.py runs the pages before the build; the build must find each of them in
+    the cache by its code's hash. A page the build had to run again would leave a second record."""
+    cache_dir = ROOT / "_build" / ".jupyter_cache"
+    if not HTML.exists() or not cache_dir.exists():
+        pytest.skip("needs the built book (make book)")
+    from jupyter_cache import get_cache
+
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        import execute_pages
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    cache = get_cache(str(cache_dir))
+    records = cache.list_cache_records()
+    pages = execute_pages.toc_pages()
+    assert len(pages) >= 10, pages
+    assert len(records) == len(pages), (
+        f"{len(records)} executed notebooks in the cache for {len(pages)} pages: the build executed"
+        " some pages again (their hash differs from tools/execute_pages.py's reading)")
+    hashes = {r.hashkey for r in records}
+    for page in pages:
+        _, key = cache.create_hashed_notebook(execute_pages.read_page(page))
+        assert key in hashes, f"{page.name} was not found in the cache by its hash"

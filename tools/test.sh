@@ -34,6 +34,8 @@ run_pytest() {  # pytest with 5 ("no tests") turned into 1
 lane_build() {
     local rc=0
     rm -rf _build
+    "$BIN/python" tools/execute_pages.py || rc=$?
+    say "lane 1: the pages executed (exit $rc)"
     "$BIN/jupyter-book" build . --builder html "${STRICT[@]}" || rc=$?
     say "lane 1: the strict HTML build ended (exit $rc)"
     if [ "$rc" -eq 0 ]; then "$BIN/jupyter-book" build . --builder singlehtml "${STRICT[@]}" || rc=$?; fi

@@ -1,0 +1,124 @@
+"""Execute the book's pages in parallel, into the cache the Sphinx build then reads.
+
+Jupyter Book v1 executes its pages one after another while Sphinx reads them, and its reading
+cannot run in parallel with this stack's extensions (``benchmarks/README.md`` says why). The pages
+do not depend on one another, so this script executes them beforehand, one kernel per core, in the
+same way the build would (myst-nb's reader, jupyter-cache's executor, each page's own folder as
+the working directory), and stores each executed notebook in the build's jupyter-cache. The build
+(``execute_notebooks: cache``) then finds every page there by the hash of its code and reads its
+outputs instead of running it again. A page that fails here is not stored: the build runs it
+again and reports its error in the usual way.
+
+Usage: ``python tools/execute_pages.py [--jobs N] [--cache PATH] [PAGE.md ...]`` (default: every
+page of ``_toc.yml`` that is a notebook, ``os.cpu_count()`` kernels, ``_build/.jupyter_cache``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import os
+import pathlib
+import sys
+import time
+
+import nbformat
+import yaml
+from jupyter_cache import get_cache
+from jupyter_cache.base import CacheBundleIn
+from jupyter_cache.executors.utils import single_nb_execution
+from myst_nb.core.read import is_myst_markdown_notebook, read_myst_markdown_notebook
+from myst_parser.config.main import MdParserConfig
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def _config() -> dict:
+    return yaml.safe_load((ROOT / "_config.yml").read_text(encoding="utf-8"))
+
+
+def toc_pages() -> list[pathlib.Path]:
+    """The pages of ``_toc.yml`` that are MyST notebooks, in the table of contents' order."""
+    toc = yaml.safe_load((ROOT / "_toc.yml").read_text(encoding="utf-8"))
+    names: list[str] = [toc["root"]]
+
+    def walk(node: object) -> None:
+        if isinstance(node, dict):
+            if "file" in node:
+                names.append(node["file"])
+            for value in node.values():
+                walk(value)
+        elif isinstance(node, list):
+            for item in node:
+                walk(item)
+
+    walk({k: v for k, v in toc.items() if k != "root"})
+    pages = []
+    for name in names:
+        path = ROOT / (name if name.endswith(".md") else name + ".md")
+        if path.exists() and is_myst_markdown_notebook(path.read_text(encoding="utf-8")):
+            pages.append(path)
+    return pages
+
+
+def _md_config() -> MdParserConfig:
+    extensions = _config().get("parse", {}).get("myst_enable_extensions", [])
+    return MdParserConfig(enable_extensions=set(extensions))
+
+
+def read_page(path: pathlib.Path) -> nbformat.NotebookNode:
+    """The notebook myst-nb reads from ``path`` (the same cells, sources and metadata)."""
+    text = path.read_text(encoding="utf-8")
+    return read_myst_markdown_notebook(text, config=_md_config(), add_source_map=True, path=str(path))
+
+
+def execute_page(path: str, timeout: int) -> tuple[str, str | None, str | None, float]:
+    """Execute one page in its own folder; (path, executed notebook as JSON or None, error, s)."""
+    nb = read_page(pathlib.Path(path))
+    result = single_nb_execution(nb, cwd=str(pathlib.Path(path).parent), allow_errors=False,
+                                 timeout=timeout, meta_override=True)
+    if result.err is not None:
+        return path, None, result.exc_string or repr(result.err), result.time
+    return path, nbformat.writes(nb), None, result.time
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("pages", nargs="*", type=pathlib.Path, help="pages to execute (default: the table of contents)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="kernels at once (default: the cores)")
+    parser.add_argument("--cache", type=pathlib.Path, default=ROOT / "_build" / ".jupyter_cache",
+                        help="the build's jupyter-cache folder (default _build/.jupyter_cache)")
+    args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error(f"--jobs must be at least 1, got {args.jobs}")
+    pages = [p.resolve() for p in args.pages] or toc_pages()
+    for page in pages:
+        if not page.is_file():
+            parser.error(f"no such page: {page}")
+    timeout = int(_config().get("execute", {}).get("timeout", 300))
+    # The longest pages first, so that the last kernel to finish is not the one that started last.
+    pages.sort(key=lambda p: p.stat().st_size, reverse=True)
+    cache = get_cache(str(args.cache))
+    start = time.perf_counter()
+    failed = []
+    with concurrent.futures.ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        jobs = [pool.submit(execute_page, str(p), timeout) for p in pages]
+        for job in concurrent.futures.as_completed(jobs):
+            path, text, error, seconds = job.result()
+            name = pathlib.Path(path).relative_to(ROOT)
+            if text is None:
+                failed.append(name)
+                print(f"execute_pages: {name} failed after {seconds:.1f} s (the build runs it again"
+                      f" and reports the error):\n{error}", file=sys.stderr)
+                continue
+            cache.cache_notebook_bundle(CacheBundleIn(nbformat.reads(text, as_version=4), path,
+                                                      data={"execution_seconds": seconds}),
+                                        check_validity=False, overwrite=True)
+            print(f"execute_pages: {name} in {seconds:.1f} s")
+    print(f"execute_pages: {len(pages) - len(failed)} of {len(pages)} pages executed in"
+          f" {time.perf_counter() - start:.1f} s with {args.jobs} kernels")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
