@@ -56,9 +56,10 @@ notebooks: venv
 	$(PY) tools/notebooks.py write
 
 # What the tests need first (fails at once, saying what to run, where it cannot install it), then
-# two lanes, one per core (tools/test.sh): the strict book build, the single-page build and the
-# tests of the built book (browser, PDF, table of contents) in one; nbval over the generated
-# notebooks, Chromium's print of the PDF and the package's and exercises' tests in the other.
+# (tools/test.sh) nbval over the generated notebooks on both cores, keeping each page's outputs;
+# then two lanes, one per core: the strict book build (from those outputs), the single-page build
+# and the tests of the built book (browser, PDF, table of contents) in one; the package's and
+# exercises' tests and Chromium's print of the PDF in the other.
 # pytest's exit code 5 means it collected nothing: that is a failure.
 test: prerequisites venv
 	@bash tools/test.sh

@@ -28,6 +28,7 @@ them) with a message saying how to get it.
 import asyncio
 import functools
 import posixpath
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from html.parser import HTMLParser
@@ -334,6 +335,21 @@ async def audit_page(context, rel: str, base_url: str, axe: bb.AxeScript) -> Pag
     return PageReport(shown, problems, [])
 
 
+REDIRECT = re.compile(r"""<meta[^>]*http-equiv=["']?refresh["']?[^>]*url=([^"'>\s]+)""", re.I)
+
+
+def _shows_pdf_link(rel: str, hops: int = 3) -> bool:
+    """Whether page ``rel`` links to the PDF, itself or through the pages it redirects to."""
+    text = (ROOT / rel).read_text(errors="replace")
+    if "magcal.pdf" in text:
+        return True
+    target = REDIRECT.search(text)
+    if target is None or hops == 0:
+        return False
+    path = (ROOT / rel).parent / target.group(1).split("#")[0]
+    return path.is_file() and _shows_pdf_link(str(path.resolve().relative_to(ROOT.resolve())), hops - 1)
+
+
 # --- fixtures ---------------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -352,9 +368,10 @@ def reports(base_url: str | None) -> dict:
     if base_url is None or bb.chromium_path() is None or not PAGES:
         return {}
     axe = bb.axe_script()
-    # A page that links to the PDF (the front page) waits until it is printed (in `make test` it
-    # prints beside this test); it goes last, so that the other pages need not wait.
-    links_pdf = {rel for rel in PAGES if "magcal.pdf" in (ROOT / rel).read_text(errors="replace")}
+    # A page that links to the PDF (the front page, and index.html, which redirects to it) waits
+    # until it is printed (in `make test` it prints beside this test); it goes last, so that the
+    # other pages need not wait.
+    links_pdf = {rel for rel in PAGES if _shows_pdf_link(rel)}
     order = [rel for rel in PAGES if rel not in links_pdf] + sorted(links_pdf)
 
     async def visit(context, rel):

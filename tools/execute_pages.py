@@ -9,8 +9,13 @@ the working directory), and stores each executed notebook in the build's jupyter
 outputs instead of running it again. A page that fails here is not stored: the build runs it
 again and reports its error in the usual way.
 
-Usage: ``python tools/execute_pages.py [--jobs N] [--cache PATH] [PAGE.md ...]`` (default: every
-page of ``_toc.yml`` that is a notebook, ``os.cpu_count()`` kernels, ``_build/.jupyter_cache``).
+``make test`` runs every page once under nbval as well; there ``tools/nbval_executed.py`` keeps the
+outputs of nbval's run, and ``--executed DIR`` stores those in the cache instead of executing the
+pages a second time (a page is taken from there only if its code cells are the page's, in order).
+
+Usage: ``python tools/execute_pages.py [--jobs N] [--cache PATH] [--executed DIR] [PAGE.md ...]``
+(default: every page of ``_toc.yml`` that is a notebook, ``os.cpu_count()`` kernels,
+``_build/.jupyter_cache``).
 """
 
 from __future__ import annotations
@@ -82,12 +87,38 @@ def execute_page(path: str, timeout: int) -> tuple[str, str | None, str | None, 
     return path, nbformat.writes(nb), None, result.time
 
 
+def outputs_from(executed: pathlib.Path, page: pathlib.Path) -> nbformat.NotebookNode | None:
+    """The page as myst-nb reads it, with the outputs of an executed copy of its notebook, or None
+    when there is no copy or its code cells are not the page's (the same sources, in order)."""
+    copy_path = executed / (page.stem + ".ipynb")
+    if not copy_path.is_file():
+        return None
+    ran = [c for c in nbformat.read(copy_path, as_version=4).cells if c.cell_type == "code"]
+    nb = read_page(page)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    if len(ran) != len(code) or any(a.source != b.source for a, b in zip(ran, code)):
+        print(f"execute_pages: {copy_path.name} is not {page.name}'s code; executing the page",
+              file=sys.stderr)
+        return None
+    for cell, done in zip(code, ran):
+        cell.outputs = done.outputs
+        cell.execution_count = done.execution_count
+    return nb
+
+
+def _store(cache, path: str, nb: nbformat.NotebookNode, seconds: float | None) -> None:
+    cache.cache_notebook_bundle(CacheBundleIn(nb, path, data={"execution_seconds": seconds}),
+                                check_validity=False, overwrite=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("pages", nargs="*", type=pathlib.Path, help="pages to execute (default: the table of contents)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="kernels at once (default: the cores)")
     parser.add_argument("--cache", type=pathlib.Path, default=ROOT / "_build" / ".jupyter_cache",
                         help="the build's jupyter-cache folder (default _build/.jupyter_cache)")
+    parser.add_argument("--executed", type=pathlib.Path, default=None,
+                        help="a folder of notebooks already executed (nbval's run): their outputs are used")
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error(f"--jobs must be at least 1, got {args.jobs}")
@@ -101,8 +132,22 @@ def main(argv: list[str] | None = None) -> int:
     cache = get_cache(str(args.cache))
     start = time.perf_counter()
     failed = []
+    reused = 0
+    if args.executed is not None:
+        remaining = []
+        for page in pages:
+            nb = outputs_from(args.executed, page)
+            if nb is None:
+                remaining.append(page)
+            else:
+                _store(cache, str(page), nb, None)
+                reused += 1
+        print(f"execute_pages: {reused} pages taken from the executed notebooks in {args.executed}")
+        pages_to_run = remaining
+    else:
+        pages_to_run = pages
     with concurrent.futures.ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        jobs = [pool.submit(execute_page, str(p), timeout) for p in pages]
+        jobs = [pool.submit(execute_page, str(p), timeout) for p in pages_to_run]
         for job in concurrent.futures.as_completed(jobs):
             path, text, error, seconds = job.result()
             name = pathlib.Path(path).relative_to(ROOT)
@@ -111,11 +156,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"execute_pages: {name} failed after {seconds:.1f} s (the build runs it again"
                       f" and reports the error):\n{error}", file=sys.stderr)
                 continue
-            cache.cache_notebook_bundle(CacheBundleIn(nbformat.reads(text, as_version=4), path,
-                                                      data={"execution_seconds": seconds}),
-                                        check_validity=False, overwrite=True)
+            _store(cache, path, nbformat.reads(text, as_version=4), seconds)
             print(f"execute_pages: {name} in {seconds:.1f} s")
-    print(f"execute_pages: {len(pages) - len(failed)} of {len(pages)} pages executed in"
+    print(f"execute_pages: {len(pages_to_run) - len(failed)} of {len(pages_to_run)} pages executed in"
           f" {time.perf_counter() - start:.1f} s with {args.jobs} kernels")
     return 0
 

@@ -1,15 +1,21 @@
 #!/usr/bin/env bash
-# `make test` in two lanes, one per core (the machine it is written for has two):
+# `make test` on two cores (the machine it is written for has two), in two phases:
 #
-#   lane 1: the strict HTML build of the book (every page executed), the single-page build, then
-#           the tests that read the built book (browser, PDF, the table of contents);
-#   lane 2: nbval over notebooks/ (every page executed a second time, in Jupyter's own way);
-#           once the single page exists, Chromium's print of the PDF, which lane 1's PDF tests
-#           wait for; then the package's and the exercises' tests.
+#   1. nbval over notebooks/, the generated notebooks split in two halves, one per core: every
+#      page executed, cell by cell, in Jupyter's own way. tools/nbval_executed.py keeps what each
+#      notebook's run produced.
+#   2. two lanes, one per core:
+#      lane 1: the strict HTML build of the book, which takes the pages' outputs from phase 1
+#              (tools/execute_pages.py --executed: a page whose notebook failed there is executed
+#              again here, and its error reported by the build); the single-page build; then the
+#              tests that read the built book (browser, PDF, the table of contents);
+#      lane 2: the package's and the exercises' tests; then, once the single page exists,
+#              Chromium's print of the PDF, which lane 1's PDF tests wait for.
 #
-# The two executions of the pages share no work (nbval must run each notebook itself to compare
-# its outputs), but they need not wait for each other. Exit status: the first lane's failure, or
-# the second's; pytest's 5 ("collected no tests") counts as a failure.
+# So every page is executed once, by nbval, and the book shows what that run printed: the build
+# checks the same sources (a test fails when notebooks/ drifts from book/). Exit status: the first
+# failure of phase 1, lane 1, lane 2, in that order; pytest's 5 ("collected no tests") counts as
+# a failure.
 set -u -o pipefail
 cd "$(dirname "$0")/.."
 
@@ -19,6 +25,7 @@ start=$SECONDS
 LOGS=$(mktemp -d)
 trap 'rm -rf "$LOGS"' EXIT
 BUILD_TESTS=(tests/test_browser.py tests/test_pdf.py tests/test_project.py)
+EXECUTED=_build/nbval-executed
 SINGLE_DONE="$LOGS/single.status"
 
 exec 3>&1                      # the terminal: each lane's steps are announced there as they end
@@ -31,11 +38,33 @@ run_pytest() {  # pytest with 5 ("no tests") turned into 1
     return "$rc"
 }
 
+nbval_halves() {  # the notebooks in two halves of about equal size, largest first, alternately
+    local i=0 files
+    mapfile -t files < <(ls -S notebooks/*.ipynb)
+    HALF1=(); HALF2=()
+    for f in "${files[@]}"; do
+        if (( i % 4 == 0 || i % 4 == 3 )); then HALF1+=("$f"); else HALF2+=("$f"); fi
+        i=$((i + 1))
+    done
+}
+
+phase_nbval() {
+    local rc1=0 rc2=0 nbval=(-p nbval_executed --nbval-save-executed "$EXECUTED" --nbval-lax --nbval-current-env)
+    nbval_halves
+    PYTHONPATH=tools run_pytest "${nbval[@]}" "${HALF1[@]}" > "$LOGS/nbval1.log" 2>&1 &
+    local pid=$!
+    PYTHONPATH=tools run_pytest "${nbval[@]}" "${HALF2[@]}" > "$LOGS/nbval2.log" 2>&1 || rc2=$?
+    wait "$pid" || rc1=$?
+    echo "=== phase 1: nbval over ${HALF1[*]} (exit $rc1)"; cat "$LOGS/nbval1.log"
+    echo "=== phase 1: nbval over ${HALF2[*]} (exit $rc2)"; cat "$LOGS/nbval2.log"
+    say "phase 1: nbval ended (exit $rc1, $rc2)"
+    [ "$rc1" -eq 0 ] || return "$rc1"
+    return "$rc2"
+}
+
 lane_build() {
     local rc=0
-    rm -rf _build
-    "$BIN/python" tools/execute_pages.py || rc=$?
-    say "lane 1: the pages executed (exit $rc)"
+    "$BIN/python" tools/execute_pages.py --executed "$EXECUTED" || rc=$?
     "$BIN/jupyter-book" build . --builder html "${STRICT[@]}" || rc=$?
     say "lane 1: the strict HTML build ended (exit $rc)"
     if [ "$rc" -eq 0 ]; then "$BIN/jupyter-book" build . --builder singlehtml "${STRICT[@]}" || rc=$?; fi
@@ -50,8 +79,8 @@ lane_build() {
 lane_run() {
     local rc=0 ignore=()
     for t in "${BUILD_TESTS[@]}"; do ignore+=("--ignore=$t"); done
-    run_pytest notebooks --nbval-lax --nbval-current-env || rc=$?
-    say "lane 2: nbval ended (exit $rc)"
+    run_pytest tests "${ignore[@]}" || rc=$?
+    say "lane 2: the package's and the exercises' tests ended (exit $rc)"
     while [ ! -f "$SINGLE_DONE" ]; do sleep 2; done          # the single page, from lane 1
     if [ "$(cat "$SINGLE_DONE")" = 0 ]; then
         mkdir -p _build/pdf
@@ -62,14 +91,13 @@ lane_run() {
         [ "$prc" -eq 0 ] || rc=$prc
         say "lane 2: the PDF printed (exit $prc)"
     fi
-    local trc=0
-    run_pytest tests "${ignore[@]}" || trc=$?
-    say "lane 2: the package's and the exercises' tests ended (exit $trc)"
-    [ "$trc" -eq 0 ] || rc=$trc
     return "$rc"
 }
 
-say "two lanes started; their full output follows when both end"
+say "phase 1 started: nbval over the notebooks, on both cores"
+rm -rf _build
+nbval_rc=0; phase_nbval || nbval_rc=$?
+say "phase 2 started: two lanes; their full output follows when both end"
 lane_build > "$LOGS/build.log" 2>&1 &
 build_pid=$!
 lane_run > "$LOGS/run.log" 2>&1 &
@@ -79,8 +107,9 @@ run_rc=0; wait "$run_pid" || run_rc=$?
 
 echo "=== lane 1: the book's build and the tests of the built book (exit $build_rc)"
 cat "$LOGS/build.log"
-echo "=== lane 2: nbval, the package and the exercises, the PDF (exit $run_rc)"
+echo "=== lane 2: the package and the exercises, the PDF (exit $run_rc)"
 cat "$LOGS/run.log"
 echo "make test: $((SECONDS - start)) s"
+[ "$nbval_rc" -eq 0 ] || exit "$nbval_rc"
 [ "$build_rc" -eq 0 ] || exit "$build_rc"
 exit "$run_rc"
