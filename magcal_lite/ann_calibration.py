@@ -37,6 +37,7 @@ from magcal_lite import ann, heading
 from magcal_lite import field as fieldmodel
 from magcal_lite._validation import as_count, as_float_array, as_scalar, check_choice, check_rng
 from magcal_lite.constants import ANN_EXAMPLE, ANN_HIDDEN_NEURONS, ANN_NOISE_FRACTION_X, ANN_SCALE_RANGE, thesis_tables
+from magcal_lite.rotations import rotation
 
 __all__ = [
     "NOISE_MODELS",
@@ -296,9 +297,8 @@ def make_heading_data(
     else:
         alpha, a = step, np.radians(step)
         level = np.stack([h * np.cos(a), -h * np.sin(a), np.full_like(a, zv)], axis=-1)  # yawed frame
-        ry = np.array([[np.cos(theta), 0, -np.sin(theta)], [0, 1, 0], [np.sin(theta), 0, np.cos(theta)]])
-        rx = np.array([[1, 0, 0], [0, np.cos(phi), np.sin(phi)], [0, -np.sin(phi), np.cos(phi)]])
-        mxh, myh = heading.tilt_compensate(level @ (rx @ ry).T, np.degrees(phi), np.degrees(theta))
+        tilt = rotation(1, phi) @ rotation(2, theta)                     # level frame -> vehicle
+        mxh, myh = heading.tilt_compensate(level @ tilt.T, np.degrees(phi), np.degrees(theta))
 
     sf = (float(params.scale_x[0]), float(params.scale_y[0]))
     s = (float(params.bias_x[0]), float(params.bias_y[0]))

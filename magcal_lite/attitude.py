@@ -20,6 +20,9 @@ step of
 with the wheel signs :math:`(s_x, s_z) = (+1, +1)` as printed, or :math:`(+1, -1)` for a wheel
 of momentum :math:`H_m` along +y (Euler's equations with a pitch wheel). Every function accepts a
 batch of states of shape ``(..., 6)``.
+
+The direction cosine matrices of eq. 5.2 (:data:`DCM_FORMS`, :func:`rotation`, :func:`dcm`,
+:func:`dcm_partials`) are those of :mod:`magcal_lite.rotations`, importable from here too.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import constants as C
 from magcal_lite._validation import as_count, as_float_array, as_scalar, as_vectors, check_choice, check_rng
+from magcal_lite.rotations import DCM_FORMS, _dcm, _dcm_partials, _product, _rotation_rows, dcm, dcm_partials, rotation, skew
 
 __all__ = [
     "WHEEL_CONVENTIONS",
@@ -57,17 +61,6 @@ WHEEL_CONVENTIONS: dict[str, tuple[float, float]] = {
     "pitch": (1.0, -1.0),    # a wheel of momentum H_m along body +y: -omega x h in Euler's equations
     "none": (0.0, 0.0),      # no wheel
 }
-
-#: Direction cosine matrices orbit -> body: the product of elementary frame rotations, last first.
-#: "printed" is the thesis's matrix (eq. 5.2), R1(psi) R2(theta) R3(phi); "213" is the sequence
-#: whose kinematics eq. 5.1 is, R3(psi) R1(phi) R2(theta); "321" the aerospace sequence
-#: R1(phi) R2(theta) R3(psi).
-DCM_FORMS: dict[str, tuple[tuple[int, int], ...]] = {
-    "printed": ((1, 2), (2, 1), (3, 0)),   # (axis, index of the angle in (phi, theta, psi))
-    "213": ((3, 2), (1, 0), (2, 1)),
-    "321": ((1, 0), (2, 1), (3, 2)),
-}
-
 
 def _three(value: ArrayLike, name: str, *, positive: bool = False) -> tuple[float, float, float]:
     arr = as_float_array(value, name)
@@ -303,16 +296,12 @@ def step_torch(x: Any, params: AttitudeParams) -> Any:
     across = wx * torch.sin(psi) + wy * torch.cos(psi)
     gx = gy = gz = 0.0
     if p.gravity_gradient:
-        angles = (phi, theta, psi)
-        A = None
-        for axis, index in DCM_FORMS[p.dcm_form]:
-            c, s = torch.cos(angles[index]), torch.sin(angles[index])
-            one, zero = torch.ones_like(c), torch.zeros_like(c)
-            rows = {1: [[one, zero, zero], [zero, c, s], [zero, -s, c]],
-                    2: [[c, zero, -s], [zero, one, zero], [s, zero, c]],
-                    3: [[c, s, zero], [-s, c, zero], [zero, zero, one]]}[axis]
-            R = torch.stack([torch.stack(row, -1) for row in rows], -2)
-            A = R if A is None else A @ R
+        def rotate(axis: int, angle: Any) -> Any:
+            c, s = torch.cos(angle), torch.sin(angle)
+            rows = _rotation_rows(axis, c, s, torch.ones_like(c), torch.zeros_like(c))
+            return torch.stack([torch.stack(row, -1) for row in rows], -2)
+
+        A = _product(p.dcm_form, (phi, theta, psi), rotate)
         r = A[..., :, 2]
         Jr = torch.stack([jx * r[..., 0], jy * r[..., 1], jz * r[..., 2]], -1)
         gx, gy, gz = (3 * p.orbit_rate_rad_s**2 * torch.linalg.cross(r, Jr)).unbind(-1)
@@ -327,107 +316,6 @@ def step_torch(x: Any, params: AttitudeParams) -> Any:
         ],
         dim=-1,
     )
-
-
-def rotation(axis: int, angle_rad: ArrayLike) -> NDArray[np.float64]:
-    """The elementary frame rotation R_axis(angle): components in a frame turned by ``angle_rad``.
-
-    Parameters
-    ----------
-    axis : {1, 2, 3}
-        The axis turned about (x, y, z).
-    angle_rad : array_like
-        Angle, rad; any shape.
-
-    Returns
-    -------
-    numpy.ndarray, shape ``np.shape(angle_rad) + (3, 3)``
-        For example R3(a) = [[cos a, sin a, 0], [-sin a, cos a, 0], [0, 0, 1]].
-    """
-    if axis not in (1, 2, 3) or isinstance(axis, bool):
-        raise ValueError(f"axis must be 1, 2 or 3; got {axis!r}")
-    return _rotation(axis, as_float_array(angle_rad, "angle_rad"))
-
-
-def _rotation(axis: int, a: NDArray[np.float64]) -> NDArray[np.float64]:
-    """:func:`rotation` without the input checks (for callers that have made them)."""
-    c, s = np.cos(a), np.sin(a)
-    out = np.zeros(a.shape + (3, 3))
-    i, j = [(1, 2), (2, 0), (0, 1)][axis - 1]
-    k = axis - 1
-    out[..., k, k] = 1.0
-    out[..., i, i] = c
-    out[..., j, j] = c
-    out[..., i, j] = s
-    out[..., j, i] = -s
-    return out
-
-
-def _angles(phi: ArrayLike, theta: ArrayLike, psi: ArrayLike) -> tuple[NDArray[np.float64], ...]:
-    arrs = [as_float_array(v, n) for v, n in ((phi, "phi"), (theta, "theta"), (psi, "psi"))]
-    try:
-        return tuple(np.broadcast_arrays(*arrs))
-    except ValueError:
-        raise ValueError(f"phi {arrs[0].shape}, theta {arrs[1].shape} and psi {arrs[2].shape} must broadcast") from None
-
-
-def dcm(phi: ArrayLike, theta: ArrayLike, psi: ArrayLike, form: str = "printed") -> NDArray[np.float64]:
-    """The direction cosine matrix A from the orbit frame to the body frame (eq. 5.2).
-
-    Parameters
-    ----------
-    phi, theta, psi : array_like
-        Roll, pitch and yaw, rad; broadcast together.
-    form : {"printed", "213", "321"}
-        Which matrix: see :data:`DCM_FORMS`. ``"printed"`` is the thesis's
-        [[c(th)c(ph), c(th)s(ph), -s(th)], [s(ps)s(th)c(ph) - c(ps)s(ph), ...], ...].
-
-    Returns
-    -------
-    numpy.ndarray, shape ``(..., 3, 3)``
-        Body components = A @ orbit components.
-    """
-    check_choice(form, "form", DCM_FORMS)
-    return _dcm(_angles(phi, theta, psi), form)
-
-
-def _dcm(angles: tuple[NDArray[np.float64], ...], form: str) -> NDArray[np.float64]:
-    """:func:`dcm` from checked, broadcast angles (phi, theta, psi)."""
-    out = None
-    for axis, index in DCM_FORMS[form]:
-        r = _rotation(axis, angles[index])
-        out = r if out is None else out @ r
-    return out
-
-
-def dcm_partials(phi: ArrayLike, theta: ArrayLike, psi: ArrayLike, form: str = "printed") -> NDArray[np.float64]:
-    """The derivatives of :func:`dcm` with respect to (phi, theta, psi), shape (..., 3, 3, 3).
-
-    Index ``[..., k, :, :]`` is dA/d(angle k). Uses dR_a/d alpha = -[e_a x] R_a(alpha).
-    """
-    check_choice(form, "form", DCM_FORMS)
-    return _dcm_partials(_angles(phi, theta, psi), form)
-
-
-def _cross_matrix(axis: int) -> NDArray[np.float64]:
-    """-[e_a x], the derivative of the elementary rotation R_a at zero angle."""
-    out = np.zeros((3, 3))
-    i, j = [(1, 2), (2, 0), (0, 1)][axis - 1]
-    out[i, j], out[j, i] = 1.0, -1.0
-    return out
-
-
-def _dcm_partials(angles: tuple[NDArray[np.float64], ...], form: str) -> NDArray[np.float64]:
-    """:func:`dcm_partials` from checked, broadcast angles: A = R1 R2 R3, dA/d(angle of Ri) = R1..C_i Ri..R3."""
-    (a1, i1), (a2, i2), (a3, i3) = DCM_FORMS[form]
-    r1, r2, r3 = _rotation(a1, angles[i1]), _rotation(a2, angles[i2]), _rotation(a3, angles[i3])
-    r23 = r2 @ r3
-    r12 = r1 @ r2
-    out = np.zeros(angles[0].shape + (3, 3, 3))
-    out[..., i1, :, :] += _cross_matrix(a1) @ (r1 @ r23)
-    out[..., i2, :, :] += r1 @ (_cross_matrix(a2) @ r23)
-    out[..., i3, :, :] += r12 @ (_cross_matrix(a3) @ r3)
-    return out
 
 
 def kinematic_mismatch(x: ArrayLike, params: AttitudeParams, h_s: float = 1e-3) -> NDArray[np.float64]:
@@ -453,10 +341,7 @@ def kinematic_mismatch(x: ArrayLike, params: AttitudeParams, h_s: float = 1e-3) 
     a = dcm(x[..., 0], x[..., 1], x[..., 2], p.dcm_form)
     a_dot = (dcm(*np.moveaxis(forward, -1, 0), p.dcm_form) - dcm(*np.moveaxis(backward, -1, 0), p.dcm_form)) / (2 * h)
     w_rel = x[..., 3:] - p.orbit_rate_rad_s * a[..., :, 1]
-    skew = np.zeros(x.shape[:-1] + (3, 3))
-    skew[..., 0, 1], skew[..., 0, 2], skew[..., 1, 2] = -w_rel[..., 2], w_rel[..., 1], -w_rel[..., 0]
-    skew[..., 1, 0], skew[..., 2, 0], skew[..., 2, 1] = w_rel[..., 2], -w_rel[..., 1], w_rel[..., 0]
-    residual = a_dot @ np.swapaxes(a, -1, -2) + skew
+    residual = a_dot @ np.swapaxes(a, -1, -2) + skew(w_rel)
     return np.abs(residual).max(axis=(-1, -2))
 
 

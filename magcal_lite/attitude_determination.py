@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite._validation import as_float_array, as_vectors, check_rng
+from magcal_lite.rotations import skew
 
 __all__ = [
     "triad",
@@ -56,14 +57,6 @@ def _unit(v: NDArray[np.float64], name: str) -> NDArray[np.float64]:
     if np.any(norm == 0):
         raise ValueError(f"{name} holds a zero vector, whose direction is undefined")
     return v / norm
-
-
-def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The cross-product matrix [v x], shape (..., 3, 3)."""
-    z = np.zeros_like(v[..., 0])
-    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
-                     np.stack([v[..., 2], z, -v[..., 0]], -1),
-                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
 
 
 def _rotations(value: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -265,7 +258,7 @@ def quaternion_to_dcm(q: ArrayLike) -> NDArray[np.float64]:
     rho, q4 = qa[..., :3], qa[..., 3]
     eye = np.broadcast_to(np.eye(3), qa.shape[:-1] + (3, 3))
     return ((q4**2 - np.sum(rho**2, axis=-1))[..., None, None] * eye
-            + 2 * rho[..., :, None] * rho[..., None, :] - 2 * q4[..., None, None] * _skew(rho))
+            + 2 * rho[..., :, None] * rho[..., None, :] - 2 * q4[..., None, None] * skew(rho))
 
 
 def _relative(A_est: ArrayLike, A_true: ArrayLike) -> NDArray[np.float64]:

@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from magcal_lite import constants as C
 from magcal_lite._validation import as_float_array, as_scalar, as_vectors, check_choice
 from magcal_lite.igrf import MIN_RADIUS_KM, IgrfDipole, igrf_dipole, igrf_enu
+from magcal_lite.rotations import rotation
 
 __all__ = [
     "dipole_coefficients",
@@ -220,10 +221,7 @@ class CircularOrbit:
         u = as_float_array(u_deg, "u_deg")
         if np.shape(u) != np.shape(t):
             raise ValueError(f"u_deg {np.shape(u)} and t_s {np.shape(t)} must have the same shape")
-        angle = C.EARTH_ROTATION_RAD_S * t
-        c, s = np.cos(angle), np.sin(angle)
-        zero, one = np.zeros_like(c), np.ones_like(c)
-        rot = np.stack([np.stack([c, s, zero], -1), np.stack([-s, c, zero], -1), np.stack([zero, zero, one], -1)], -2)
+        rot = rotation(3, C.EARTH_ROTATION_RAD_S * t)          # inertial -> Earth-fixed components
         out = tuple(np.einsum("...ij,...j->...i", rot, v) for v in self.frame(u_deg))
         return out + (out[2] * self.radius_km,)
 

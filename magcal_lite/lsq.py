@@ -11,11 +11,14 @@ attitude is known), and the bounds that any bias estimator is measured against:
 * :func:`crlb_bias` -- the Cramér-Rao lower bound of the bias, attitude known or unknown;
 * :func:`crlb_bias_attitude_measured` -- the bound when the attitude is measured with known
   noise, between those two; :func:`estimate_bias_attitude_weighted` attains it to first order;
-* :func:`levenberg_marquardt` -- the damped Gauss-Newton solver of the nonlinear fits, whose cost
-  never increases.
+* :func:`weak_direction` -- the least-observed direction of an information matrix.
 
-The attitude-independent ("scalar checking") estimators of Alonso & Shuster and Crassidis et al.
-are in :mod:`magcal_lite.scalar_calibration`; their names are importable from here too.
+The geometry, :func:`euler_321_dcm` and :func:`field_attitude_jacobian`, is that of
+:mod:`magcal_lite.rotations`. The attitude-independent ("scalar checking") estimators of Alonso &
+Shuster and Crassidis et al. are in :mod:`magcal_lite.scalar_calibration` (the bias alone, and
+the damped Gauss-Newton solver :func:`~magcal_lite.scalar_calibration.levenberg_marquardt`) and
+:mod:`magcal_lite.full_calibration` (bias and D, the ellipsoid fit); their names are importable
+from here too.
 
 Measurement model throughout: ``m_k = A_k M_k + b + v_k`` with ``v_k ~ N(0, sigma^2 I)``. Field
 values carry the caller's unit (gauss where the thesis is rerun, nT elsewhere); ``noise_std`` and
@@ -24,15 +27,16 @@ the results are in that unit; angles are in rad.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+import importlib
+from collections.abc import Iterator
 from dataclasses import dataclass
-from dataclasses import field as dataclass_field
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite._validation import as_count, as_float_array, as_scalar, as_vectors
+from magcal_lite.rotations import euler_321_dcm, field_attitude_jacobian
 
 __all__ = [
     "LineFit",
@@ -50,24 +54,24 @@ __all__ = [
     "estimate_bias_attitude_weighted",
     "WeakDirection",
     "weak_direction",
-    "DampedFit",
-    "levenberg_marquardt",
 ]
 
-#: Names that moved to :mod:`magcal_lite.scalar_calibration` and stay importable from here.
-_SCALAR_CALIBRATION = (
-    "UnobservableWarning", "EllipsoidFitWarning", "centred_bias", "twostep_weights", "AttitudeIndependentBias", "scalar_residuals",
-    "estimate_bias_attitude_independent", "FULL_PARAMETER_NAMES", "FullCalibration", "symmetric_from_vector",
-    "full_calibration_residuals", "estimate_full_calibration", "EllipsoidFit", "fit_ellipsoid",
-)
+#: The attitude-free names, importable from here, by the module that defines them.
+_MOVED: dict[str, tuple[str, ...]] = {
+    "magcal_lite.scalar_calibration": (
+        "UnobservableWarning", "centred_bias", "twostep_weights", "AttitudeIndependentBias", "scalar_residuals",
+        "estimate_bias_attitude_independent", "DampedFit", "levenberg_marquardt"),
+    "magcal_lite.full_calibration": (
+        "EllipsoidFitWarning", "FULL_PARAMETER_NAMES", "FullCalibration", "symmetric_from_vector",
+        "full_calibration_residuals", "estimate_full_calibration", "EllipsoidFit", "fit_ellipsoid"),
+}
 
 
 def __getattr__(name: str) -> Any:
-    """``lsq.centred_bias`` and the other attitude-independent names, from their own module."""
-    if name in _SCALAR_CALIBRATION:
-        from magcal_lite import scalar_calibration
-
-        return getattr(scalar_calibration, name)
+    """``lsq.centred_bias`` and the other attitude-independent names, from their own modules."""
+    for module, names in _MOVED.items():
+        if name in names:
+            return getattr(importlib.import_module(module), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
@@ -145,60 +149,6 @@ def solve_least_squares(X: ArrayLike, y: ArrayLike, *, rcond: float = 1e-12) -> 
     return theta
 
 
-# --- geometry for the bias estimate ----------------------------------------------------------------
-
-def _angles(value: ArrayLike, name: str) -> NDArray[np.float64]:
-    return as_float_array(value, name)
-
-
-def euler_321_dcm(roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike) -> NDArray[np.float64]:
-    r"""Direction cosine matrix of a 3-2-1 (yaw, pitch, roll) rotation, reference to body frame.
-
-    ``A = R1(roll) R2(pitch) R3(yaw)`` with the frame rotations
-    ``R1(a) = [[1, 0, 0], [0, c, s], [0, -s, c]]`` and likewise about y and z. A vector with
-    components ``M`` in the reference (orbit) frame has components ``A @ M`` in the body frame.
-    This is the usual aerospace sequence; the thesis prints the same matrix with the letters
-    phi and psi exchanged (see the chapter). Angles broadcast; the result has shape
-    ``broadcast_shape + (3, 3)``.
-    """
-    phi, theta, psi = np.broadcast_arrays(_angles(roll_rad, "roll_rad"), _angles(pitch_rad, "pitch_rad"),
-                                          _angles(yaw_rad, "yaw_rad"))
-    cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
-    return np.stack([
-        np.stack([ct * cp, ct * sp, -st], -1),
-        np.stack([sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct], -1),
-        np.stack([cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct], -1),
-    ], -2)
-
-
-def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    z = np.zeros_like(v[..., 0])
-    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
-                     np.stack([v[..., 2], z, -v[..., 0]], -1),
-                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
-
-
-def field_attitude_jacobian(reference: ArrayLike, roll_rad: ArrayLike, pitch_rad: ArrayLike,
-                            yaw_rad: ArrayLike) -> NDArray[np.float64]:
-    r"""Sensitivity of the body-frame field ``A M`` to the three Euler angles, shape (n, 3, 3).
-
-    Column j is :math:`\partial (A M)/\partial\alpha_j = (A M)\times \mathbf g_j` with
-    :math:`\mathbf g_1 = \mathbf e_1`, :math:`\mathbf g_2 = R_1\mathbf e_2`,
-    :math:`\mathbf g_3 = R_1 R_2\mathbf e_3` (the body-frame axes of the three rotations), for
-    ``A`` of :func:`euler_321_dcm`. Units: field unit per rad.
-    """
-    M = as_vectors(reference, "reference")
-    phi, theta, psi = np.broadcast_arrays(_angles(roll_rad, "roll_rad"), _angles(pitch_rad, "pitch_rad"),
-                                          _angles(yaw_rad, "yaw_rad"))
-    B = np.einsum("...ij,...j->...i", euler_321_dcm(phi, theta, psi), M)
-    zero = np.zeros_like(phi)
-    r1 = euler_321_dcm(phi, zero, zero)
-    r12 = euler_321_dcm(phi, theta, zero)
-    e = np.eye(3)
-    g = np.stack([np.broadcast_to(e[0], B.shape), r1 @ e[1], r12 @ e[2]], -1)   # (..., 3, 3) columns g_j
-    return _skew(B) @ g
-
-
 # --- eqs. 5.2-5.4: the bias with the attitude known ------------------------------------------------
 
 @dataclass(frozen=True)
@@ -219,10 +169,6 @@ class BiasEstimate:
     bias: NDArray[np.float64]
     covariance: NDArray[np.float64] | None
     n_samples: int
-
-
-def _check_noise(noise_std: object) -> float:
-    return as_scalar(noise_std, "noise_std", positive=True)
 
 
 def estimate_bias(measured: ArrayLike, dcm: ArrayLike, reference: ArrayLike,
@@ -266,7 +212,7 @@ def estimate_bias(measured: ArrayLike, dcm: ArrayLike, reference: ArrayLike,
     bias = (m.sum(axis=-2) - predicted.sum(axis=0)) / n
     cov = None
     if noise_std is not None:
-        cov = _check_noise(noise_std) ** 2 / n * np.eye(3)
+        cov = as_scalar(noise_std, "noise_std", positive=True) ** 2 / n * np.eye(3)
     return BiasEstimate(bias=bias, covariance=cov, n_samples=n)
 
 
@@ -301,7 +247,7 @@ def attitude_error_effect(jacobian: ArrayLike, noise_std: float, angle_error_std
     J = as_float_array(jacobian, "jacobian")
     if J.ndim != 3 or J.shape[1:] != (3, 3):
         raise ValueError(f"jacobian must have shape (n, 3, 3); got {J.shape}")
-    sv = _check_noise(noise_std)
+    sv = as_scalar(noise_std, "noise_std", positive=True)
     sa = as_scalar(angle_error_std_rad, "angle_error_std_rad")
     if sa < 0:
         raise ValueError(f"angle_error_std_rad must be >= 0; got {sa}")
@@ -326,7 +272,7 @@ def fisher_information_bias(noise_std: float, *, n_samples: int | None = None,
     parameter, and each reading informs the bias only along :math:`\hat{\mathbf B}_k`:
     :math:`F = \sigma^{-2}\sum_k \hat{\mathbf B}_k\hat{\mathbf B}_k^\mathsf{T}`.
     """
-    s = _check_noise(noise_std)
+    s = as_scalar(noise_std, "noise_std", positive=True)
     if (n_samples is None) == (field_body is None):
         raise ValueError("give exactly one of n_samples (attitude known) and field_body (attitude unknown)")
     if n_samples is not None:
@@ -360,7 +306,7 @@ def crlb_bias(noise_std: float, *, n_samples: int | None = None,
 def _measured_attitude_covariances(noise_std: float, attitude_jacobian: ArrayLike,
                                    attitude_std_rad: ArrayLike) -> NDArray[np.float64]:
     """C_k = sigma^2 I + J_k S_a J_k^T, shape (..., n, 3, 3): the covariance of one residual of eq. 5.4."""
-    s = _check_noise(noise_std)
+    s = as_scalar(noise_std, "noise_std", positive=True)
     J = as_float_array(attitude_jacobian, "attitude_jacobian")
     if J.ndim < 3 or J.shape[-2:] != (3, 3):
         raise ValueError(f"attitude_jacobian must have shape (..., n, 3, 3), d(A M_k)/d(angles); got {J.shape}")
@@ -468,112 +414,3 @@ def weak_direction(information: ArrayLike) -> WeakDirection:
     d = V[:, 0] * np.sign(V[np.argmax(np.abs(V[:, 0])), 0])
     cond = float(w[-1] / w[0]) if w[0] > 0 else float("inf")
     return WeakDirection(direction=d, eigenvalues=w, condition=cond)
-
-
-
-
-# --- nonlinear least squares: Levenberg-Marquardt ---------------------------------------------------
-
-@dataclass(frozen=True)
-class DampedFit:
-    """The result of :func:`levenberg_marquardt`.
-
-    Attributes
-    ----------
-    x : numpy.ndarray, shape (p,)
-        The parameters at the end.
-    cost : float
-        ``|rho(x)|^2 / 2`` there.
-    jacobian : numpy.ndarray, shape (n, p)
-        The Jacobian of the residuals there; ``J^T J`` is the Fisher information when the
-        residuals are weighted by their standard deviations.
-    cost_history : numpy.ndarray, shape (accepted steps + 1,)
-        The cost at the start and after each accepted step: never increasing.
-    iterations : int
-        Steps tried, accepted or refused.
-    converged : bool
-        Whether the last Gauss-Newton step was below the tolerance.
-    """
-
-    x: NDArray[np.float64]
-    cost: float
-    jacobian: NDArray[np.float64] = dataclass_field(repr=False)
-    cost_history: NDArray[np.float64] = dataclass_field(repr=False)
-    iterations: int
-    converged: bool
-
-
-def levenberg_marquardt(residuals: Callable[[NDArray[np.float64]], tuple[ArrayLike, ArrayLike]], x0: ArrayLike, *,
-                        tolerance: float = 1e-5, max_iterations: int = 100, damping: float = 1e-3) -> DampedFit:
-    r"""Minimise :math:`\Phi(\mathbf x) = \frac12|\boldsymbol\rho(\mathbf x)|^2` by Levenberg-Marquardt.
-
-    Each step :math:`\boldsymbol\delta` minimises the linearised cost
-    :math:`\frac12|\boldsymbol\rho + J\boldsymbol\delta|^2` plus the damping
-    :math:`\frac\lambda2|S\boldsymbol\delta|^2`, :math:`S = \operatorname{diag}(|J_{:,i}|)`
-    (Marquardt's scaling, which makes the step independent of the parameters' units):
-    :math:`(J^\mathsf{T}J + \lambda S^2)\boldsymbol\delta = -J^\mathsf{T}\boldsymbol\rho`, solved
-    as the least-squares problem :math:`[J;\ \sqrt\lambda S]\,\boldsymbol\delta \approx
-    [-\boldsymbol\rho;\ 0]` (no normal equations are formed). A step is taken only if it lowers
-    :math:`\Phi`, so the cost never increases; then :math:`\lambda` shrinks the more, the closer
-    the actual decrease came to the decrease the linearisation predicted (Nielsen's rule). A step
-    that does not lower it is refused and :math:`\lambda` grows, 2, 4, 8 ... times, toward a short
-    step down the scaled gradient, which lowers :math:`\Phi` once :math:`\lambda` is large enough,
-    unless :math:`\mathbf x` is stationary.
-
-    Parameters
-    ----------
-    residuals : callable
-        ``residuals(x)`` -> ``(rho, J)``, shapes (n,) and (n, p): the residuals, each divided by
-        its standard deviation, and their Jacobian.
-    x0 : array_like, shape (p,)
-        The start.
-    tolerance : float
-        Converged when the Gauss-Newton step :math:`\boldsymbol\delta_0` (the step with
-        :math:`\lambda = 0`) would move x by less than this many standard deviations,
-        :math:`|J\boldsymbol\delta_0| <` ``tolerance`` (with weighted residuals, :math:`J^\mathsf{T}J`
-        is the information, so :math:`|J\boldsymbol\delta_0|` is the step's length in standard
-        deviations). Below about 1e-6 the cost's rounding hides the decrease.
-    max_iterations : int
-        Steps tried, accepted or refused, before giving up.
-    damping : float
-        The first :math:`\lambda`.
-    """
-    x = as_float_array(x0, "x0")
-    if x.ndim != 1:
-        raise ValueError(f"x0 must have shape (p,); got {x.shape}")
-    tol = as_scalar(tolerance, "tolerance", positive=True)
-    lam = as_scalar(damping, "damping", positive=True)
-    as_count(max_iterations, "max_iterations")
-
-    def evaluate(at):
-        rho, J = (np.asarray(a, dtype=float) for a in residuals(at))
-        if rho.ndim != 1 or J.shape != (rho.size, at.size):
-            raise ValueError(f"residuals(x) must return shapes (n,) and (n, {at.size}); "
-                             f"got {rho.shape} and {J.shape}")
-        return rho, J, 0.5 * float(rho @ rho)
-
-    rho, J, cost = evaluate(x)
-    if not np.isfinite(cost):
-        raise ValueError("the residuals are not finite at x0")
-    history, it, grow, converged = [cost], 0, 2.0, False
-    while it < max_iterations and lam < 1e16:
-        gauss_newton = np.linalg.lstsq(J, -rho, rcond=None)[0]
-        if np.linalg.norm(J @ gauss_newton) < tol:
-            converged = True
-            break
-        it += 1
-        S = np.diag(np.sqrt(lam) * np.linalg.norm(J, axis=0))
-        step = np.linalg.lstsq(np.vstack([J, S]), np.r_[-rho, np.zeros(x.size)], rcond=None)[0]
-        rho_new, J_new, cost_new = evaluate(x + step)
-        if cost_new < cost:                            # accept (NaN never is)
-            predicted = cost - 0.5 * np.sum((rho + J @ step) ** 2)
-            gain = (cost - cost_new) / predicted
-            x, rho, J, cost = x + step, rho_new, J_new, cost_new
-            history.append(cost)
-            lam *= max(1 / 3, 1 - (2 * gain - 1) ** 3)
-            grow = 2.0
-        else:                                          # refuse: a shorter, steeper step
-            lam *= grow
-            grow *= 2
-    return DampedFit(x=x, cost=cost, jacobian=J, cost_history=np.array(history), iterations=it,
-                     converged=converged)

@@ -12,12 +12,10 @@ from magcal_lite.attitude import (
     WHEEL_CONVENTIONS,
     AttitudeParams,
     dcm,
-    dcm_partials,
     derivative,
     gravity_gradient_torque,
     jacobian,
     kinematic_mismatch,
-    rotation,
     simulate,
     step,
     step_torch,
@@ -155,64 +153,13 @@ def test_step_torch_rejects_numpy():
         step_torch(np.zeros(6), AttitudeParams())
 
 
-# --- the direction cosine matrix -----------------------------------------------------------------
-
-def test_printed_dcm_is_the_thesis_matrix():
-    ph, th, ps = 0.3, -0.2, 1.1
-    c, s = np.cos, np.sin
-    printed = np.array([
-        [c(th) * c(ph), c(th) * s(ph), -s(th)],
-        [s(ps) * s(th) * c(ph) - c(ps) * s(ph), s(ps) * s(th) * s(ph) + c(ps) * c(ph), s(ps) * c(th)],
-        [c(ps) * s(th) * c(ph) + s(ps) * s(ph), c(ps) * s(th) * s(ph) - s(ps) * c(ph), c(ps) * c(th)],
-    ])
-    np.testing.assert_allclose(dcm(ph, th, ps), printed, rtol=0, atol=1e-15)
-
-
-@pytest.mark.parametrize("form", list(DCM_FORMS))
-@PROPERTY
-@given(seed=st.integers(0, 2**32 - 1))
-def test_dcm_is_a_rotation(form, seed):
-    a = np.random.default_rng(seed).uniform(-3, 3, size=(3, 8))
-    A = dcm(*a, form=form)
-    assert A.shape == (8, 3, 3)
-    np.testing.assert_allclose(A @ np.swapaxes(A, -1, -2), np.broadcast_to(np.eye(3), A.shape), atol=1e-14)
-    np.testing.assert_allclose(np.linalg.det(A), 1.0, atol=1e-14)
-
-
-@pytest.mark.parametrize("form", list(DCM_FORMS))
-def test_dcm_partials_match_finite_differences(form):
-    a = np.random.default_rng(5).uniform(-1, 1, size=(6, 3))
-    eps = 1e-6
-    fd = np.stack([(dcm(*(a + eps * e).T, form=form) - dcm(*(a - eps * e).T, form=form)) / (2 * eps)
-                   for e in np.eye(3)], axis=1)
-    np.testing.assert_allclose(dcm_partials(*a.T, form=form), fd, rtol=0, atol=1e-9)
-
+# --- the kinematics of the direction cosine matrix --------------------------------------------
 
 def test_only_the_213_dcm_obeys_the_kinematics():
     x = _states(11)
     assert kinematic_mismatch(x, AttitudeParams(dcm_form="213")).max() < 1e-10
     for form in ("printed", "321"):
         assert kinematic_mismatch(x, AttitudeParams(dcm_form=form)).max() > 1e-4
-
-
-def test_small_angle_printed_dcm_swaps_roll_and_yaw():
-    d = 1e-4
-    printed = dcm(d, 0.0, 0.0) - np.eye(3)
-    consistent = dcm(0.0, 0.0, d, form="213") - np.eye(3)
-    np.testing.assert_allclose(printed, consistent, atol=1e-8)      # printed roll acts about z
-
-
-def test_rotation_and_dcm_reject_bad_input():
-    with pytest.raises(ValueError, match="axis"):
-        rotation(4, 0.1)
-    with pytest.raises(ValueError, match="form"):
-        dcm(0.0, 0.0, 0.0, form="xyz")
-    with pytest.raises(ValueError, match="broadcast"):
-        dcm(np.zeros(2), np.zeros(3), 0.0)
-    with pytest.raises(TypeError, match="phi"):
-        dcm("a", 0.0, 0.0)
-    with pytest.raises(ValueError, match="form"):
-        dcm_partials(0.0, 0.0, 0.0, form="12")
 
 
 # --- measurements and simulation -----------------------------------------------------------------

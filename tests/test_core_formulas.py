@@ -163,21 +163,21 @@ def test_the_full_models_variance_jacobian_matches_finite_differences_where_sigm
     """d var / d theta of the nine-parameter model, at a noise comparable with the field, where
     the 2 sigma^4 tr P^4 term counts (a mutant with 9 P3[i, j] for 8 P3[i, j] passed the test of
     the weighted residuals at 90 nT on 30 000 nT); and D's six entries fill a batch of matrices."""
-    from magcal_lite import scalar_calibration as sc
+    from magcal_lite import full_calibration as fc
 
     rng = np.random.default_rng(6)
     m = rng.normal(size=(40, 3)) * 2.0 + [0.3, -0.1, 0.2]
     H = np.linalg.norm(m, axis=1)
     theta = np.r_[0.2, -0.1, 0.1, 0.05, -0.03, 0.04, 0.02, -0.01, 0.03]
-    _, _, var, dvar = sc._full_model(theta, m, H, 1.0)
+    _, _, var, dvar = fc._full_model(theta, m, H, 1.0)
     for k in range(9):
         e = np.eye(9)[k] * 1e-6
-        fd = (sc._full_model(theta + e, m, H, 1.0)[2] - sc._full_model(theta - e, m, H, 1.0)[2]) / 2e-6
+        fd = (fc._full_model(theta + e, m, H, 1.0)[2] - fc._full_model(theta - e, m, H, 1.0)[2]) / 2e-6
         np.testing.assert_allclose(dvar[:, k], fd, rtol=1e-6, atol=1e-8 * np.abs(var).max())
     v = rng.normal(size=(4, 2, 6))
-    D = sc.symmetric_from_vector(v)
+    D = fc.symmetric_from_vector(v)
     assert D.shape == (4, 2, 3, 3)
-    np.testing.assert_array_equal(D[1, 0], sc.symmetric_from_vector(v[1, 0]))
+    np.testing.assert_array_equal(D[1, 0], fc.symmetric_from_vector(v[1, 0]))
 
 
 def test_nis_marks_only_the_innovations_with_a_gap_over_any_leading_axes():

@@ -1,6 +1,7 @@
 """Tests of magcal_lite.lsq: the line fit, the bias with and without attitude, the full calibration,
 the ellipsoid fit, and the figures of the least-squares chapter."""
 
+import importlib
 import warnings
 
 import matplotlib
@@ -14,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from magcal_lite import constants as C
-from magcal_lite import field, lsq, scalar_calibration, sensors
+from magcal_lite import field, full_calibration, lsq, scalar_calibration, sensors
 from magcal_lite.plotting import least_squares as plots
 
 PROPERTY = settings(deadline=None, max_examples=40, derandomize=True)
@@ -90,42 +91,6 @@ def test_solve_least_squares_names_the_unobservable_combination():
         lsq.solve_least_squares(np.ones(5), np.ones(5))
     X2 = np.column_stack([np.ones(5), np.arange(5.0)])
     np.testing.assert_allclose(lsq.solve_least_squares(X2, 1 + 2 * np.arange(5.0)), [1, 2])
-
-
-# --- the DCM and its Jacobian -------------------------------------------------------------------
-
-@PROPERTY
-@given(st.floats(-3, 3), st.floats(-1.5, 1.5), st.floats(-3, 3))
-def test_euler_321_dcm_is_a_rotation_and_the_product_of_axis_rotations(phi, theta, psi):
-    A = lsq.euler_321_dcm(phi, theta, psi)
-    np.testing.assert_allclose(A @ A.T, np.eye(3), atol=1e-14)
-    assert np.isclose(np.linalg.det(A), 1.0)
-    c, s = np.cos, np.sin
-    R1 = np.array([[1, 0, 0], [0, c(phi), s(phi)], [0, -s(phi), c(phi)]])
-    R2 = np.array([[c(theta), 0, -s(theta)], [0, 1, 0], [s(theta), 0, c(theta)]])
-    R3 = np.array([[c(psi), s(psi), 0], [-s(psi), c(psi), 0], [0, 0, 1]])
-    np.testing.assert_allclose(A, R1 @ R2 @ R3, atol=1e-14)
-
-
-def test_euler_321_dcm_broadcasts_and_rejects_nan():
-    assert lsq.euler_321_dcm(np.zeros(4), 0.0, np.zeros(4)).shape == (4, 3, 3)
-    with pytest.raises(ValueError, match="pitch_rad"):
-        lsq.euler_321_dcm(0.0, np.nan, 0.0)
-
-
-def test_field_attitude_jacobian_matches_finite_differences():
-    rng = np.random.default_rng(5)
-    ang = rng.normal(0, 0.5, size=(20, 3))
-    M = rng.normal(size=(20, 3))
-    J = lsq.field_attitude_jacobian(M, *ang.T)
-    h = 1e-6
-    for j in range(3):
-        e = np.eye(3)[j] * h
-        fd = (np.einsum("kij,kj->ki", lsq.euler_321_dcm(*(ang + e).T), M)
-              - np.einsum("kij,kj->ki", lsq.euler_321_dcm(*(ang - e).T), M)) / (2 * h)
-        np.testing.assert_allclose(J[..., j], fd, atol=1e-8)
-    with pytest.raises(ValueError, match="reference"):
-        lsq.field_attitude_jacobian(np.ones((20, 2)), *ang.T)
 
 
 # --- estimate_bias (eq. 5.4) and its bound ------------------------------------------------------
@@ -427,8 +392,8 @@ def test_full_calibration_falls_back_to_the_ellipsoid_start_and_names_it_if_it_f
     def failing_start(*args):
         raise ValueError("the linear start is not an ellipsoid")
 
-    monkeypatch.setattr(scalar_calibration, "fit_ellipsoid", counting_fit)
-    monkeypatch.setattr(scalar_calibration, "_linear_full_start", failing_start)
+    monkeypatch.setattr(full_calibration, "fit_ellipsoid", counting_fit)
+    monkeypatch.setattr(full_calibration, "_linear_full_start", failing_start)
     with warnings.catch_warnings():
         warnings.simplefilter("error")                      # the damped solver recovers: nothing to say
         fc = lsq.estimate_full_calibration(m, H, 50.0)
@@ -645,7 +610,14 @@ def test_moved_names_stay_importable_from_lsq():
     from magcal_lite.lsq import centred_bias, estimate_full_calibration
 
     assert centred_bias is scalar_calibration.centred_bias
-    assert estimate_full_calibration is scalar_calibration.estimate_full_calibration
+    assert estimate_full_calibration is full_calibration.estimate_full_calibration
+    assert scalar_calibration.estimate_full_calibration is full_calibration.estimate_full_calibration
     assert lsq.UnobservableWarning is scalar_calibration.UnobservableWarning
+    assert lsq.levenberg_marquardt is scalar_calibration.levenberg_marquardt
+    for module, names in lsq._MOVED.items():
+        assert all(getattr(lsq, name) is getattr(importlib.import_module(module), name) for name in names)
+    assert set(full_calibration.__all__) <= set(scalar_calibration.__all__) & set(dir(scalar_calibration))
+    with pytest.raises(AttributeError, match="no attribute"):
+        scalar_calibration.not_a_function
     with pytest.raises(AttributeError, match="no attribute"):
         lsq.not_a_function

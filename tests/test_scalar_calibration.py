@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from magcal_lite import lsq, scalar_calibration, sensors
+from magcal_lite import full_calibration, lsq, scalar_calibration, sensors
 
 D_INDEX = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
 SENSOR = dict(bias=[2270.0, 650.0, 160.0], scale=[1.02, 0.98, 1.01], misalignment_rad=[0.01, -0.005, 0.008])
@@ -100,21 +100,21 @@ def test_full_calibration_converges_on_partial_coverage(geometry):
         assert abs(fc.cost / (n / 2) - 1) < 0.2                 # only the noise is left
         assert np.all(np.diff(fc.cost_history) < 0)             # the cost never increased
         # scipy's MINPACK Levenberg-Marquardt on the same residuals, from the same start, lands on the same minimum
-        weighted = lambda th: scalar_calibration._full_weighted(th, m, H, 90.0)
-        ref = least_squares(lambda th: weighted(th)[0], scalar_calibration._full_start(m, H, 90.0)[0],
+        weighted = lambda th: full_calibration._full_weighted(th, m, H, 90.0)
+        ref = least_squares(lambda th: weighted(th)[0], full_calibration._full_start(m, H, 90.0)[0],
                             jac=lambda th: weighted(th)[1], method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
         assert np.all(np.abs(ref.x - as_theta(fc)) < 1e-3 * sd)
 
 
 def undamped_gauss_newton_step(theta, m, H, s):
     """The former solver's step: Gauss-Newton with the weights held at theta."""
-    r, J, var = scalar_calibration._full_residuals_jacobian(theta, m, H, s)
+    r, J, var = full_calibration._full_model(theta, m, H, s)[:3]
     step = np.linalg.lstsq(J / np.sqrt(var)[:, None], -r / np.sqrt(var), rcond=None)[0]
     return theta + step
 
 
 def weighted_cost(theta, m, H, s):
-    r, _, var = scalar_calibration._full_residuals_jacobian(theta, m, H, s)
+    r, _, var = full_calibration._full_model(theta, m, H, s)[:3]
     return 0.5 * np.sum(r * r / var)
 
 
@@ -137,10 +137,10 @@ def test_weights_held_fixed_would_shrink_the_calibration_matrix():
     B, H = pass_geometry(600, 5, 20, 1)
     model, truth = sensor(90.0)
     m = sensors.measure(B, model, np.random.default_rng(0))
-    sd = np.sqrt(scalar_calibration._full_residuals_jacobian(truth, m, H, 90.0)[2])
+    sd = np.sqrt(full_calibration._full_model(truth, m, H, 90.0)[2])
 
     def fixed(th):
-        r, J, _ = scalar_calibration._full_residuals_jacobian(th, m, H, 90.0)
+        r, J, _ = full_calibration._full_model(th, m, H, 90.0)[:3]
         return r / sd, J / sd[:, None]
 
     drift = lsq.levenberg_marquardt(fixed, truth, max_iterations=300)
@@ -153,11 +153,11 @@ def test_weighted_residual_jacobian_matches_finite_differences():
     model, truth = sensor(90.0)
     m = sensors.measure(B, model, np.random.default_rng(4))
     theta = truth + np.r_[30.0, -20.0, 10.0, 2e-3, -1e-3, 3e-3, 1e-3, -2e-3, 1e-3]
-    rho, J = scalar_calibration._full_weighted(theta, m, H, 90.0)
+    rho, J = full_calibration._full_weighted(theta, m, H, 90.0)
     for k, h in enumerate(np.r_[np.full(3, 1e-2), np.full(6, 1e-7)]):
         e = np.eye(9)[k] * h
-        fd = (scalar_calibration._full_weighted(theta + e, m, H, 90.0)[0]
-              - scalar_calibration._full_weighted(theta - e, m, H, 90.0)[0]) / (2 * h)
+        fd = (full_calibration._full_weighted(theta + e, m, H, 90.0)[0]
+              - full_calibration._full_weighted(theta - e, m, H, 90.0)[0]) / (2 * h)
         np.testing.assert_allclose(J[:, k], fd, rtol=1e-6, atol=1e-7 * np.abs(J[:, k]).max())
 
 
@@ -168,7 +168,7 @@ def test_observability_is_judged_at_the_solution():
     with warnings.catch_warnings():
         warnings.simplefilter("error")                      # well enough conditioned: no warning at all
         fc = lsq.estimate_full_calibration(m, H, 90.0)
-    _, J, var = scalar_calibration._full_residuals_jacobian(truth, m, H, 90.0)
+    _, J, var = full_calibration._full_model(truth, m, H, 90.0)[:3]
     F_truth = J.T @ (J / var[:, None])
     scale = np.sqrt(np.diag(F_truth))
     assert np.abs((fc.fisher_information - F_truth) / np.outer(scale, scale)).max() < 0.05   # near the truth's
