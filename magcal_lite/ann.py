@@ -268,10 +268,6 @@ def _forward_raw(ws: Sequence[NDArray[np.float64]], bs: Sequence[NDArray[np.floa
     return nets, phis
 
 
-def _forward(net: MLP, x: NDArray[np.float64]) -> tuple[list[NDArray[np.float64]], list[NDArray[np.float64]]]:
-    return _forward_raw(net.weights, net.biases, net.activations, x)
-
-
 def _backward_raw(
     ws: Sequence[NDArray[np.float64]], bs: Sequence[NDArray[np.float64]], acts: Sequence[Activation], x: NDArray[np.float64], t: NDArray[np.float64]
 ) -> tuple[float, list[NDArray[np.float64]], list[NDArray[np.float64]]]:
@@ -293,7 +289,7 @@ def _backward_raw(
 def forward(net: MLP, x: ArrayLike) -> NDArray[np.float64]:
     """The network's outputs for inputs ``x`` of shape ``(n_samples, n_inputs)``."""
     net = _check_net(net)
-    return _forward(net, _inputs(net, x))[1][-1]
+    return _forward_raw(net.weights, net.biases, net.activations, _inputs(net, x))[1][-1]
 
 
 def loss(net: MLP, x: ArrayLike, targets: ArrayLike) -> float:
@@ -301,7 +297,7 @@ def loss(net: MLP, x: ArrayLike, targets: ArrayLike) -> float:
     net = _check_net(net)
     x = _inputs(net, x)
     t = _targets(net, x, targets)
-    return float(np.mean(np.sum((t - _forward(net, x)[1][-1]) ** 2, axis=1)))
+    return float(np.mean(np.sum((t - _forward_raw(net.weights, net.biases, net.activations, x)[1][-1]) ** 2, axis=1)))
 
 
 def backward(net: MLP, x: ArrayLike, targets: ArrayLike) -> Gradients:

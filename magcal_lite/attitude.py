@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import constants as C
 from magcal_lite._validation import as_count, as_float_array, as_scalar, as_vectors, check_choice, check_rng
-from magcal_lite.rotations import DCM_FORMS, _dcm, _dcm_partials, _product, _rotation_rows, dcm, dcm_partials, rotation, skew
+from magcal_lite.rotations import DCM_FORMS, _dcm, _dcm_partials, _rotation_rows, dcm, dcm_partials, rotation, skew
 
 __all__ = [
     "WHEEL_CONVENTIONS",
@@ -301,7 +301,7 @@ def step_torch(x: Any, params: AttitudeParams) -> Any:
             rows = _rotation_rows(axis, c, s, torch.ones_like(c), torch.zeros_like(c))
             return torch.stack([torch.stack(row, -1) for row in rows], -2)
 
-        A = _product(p.dcm_form, (phi, theta, psi), rotate)
+        A = _dcm((phi, theta, psi), p.dcm_form, rotate)
         r = A[..., :, 2]
         Jr = torch.stack([jx * r[..., 0], jy * r[..., 1], jz * r[..., 2]], -1)
         gx, gy, gz = (3 * p.orbit_rate_rad_s**2 * torch.linalg.cross(r, Jr)).unbind(-1)

@@ -55,15 +55,6 @@ def _rotation_rows(axis: int, c: Any, s: Any, one: Any, zero: Any) -> list[list[
             3: [[c, s, zero], [-s, c, zero], [zero, zero, one]]}[axis]
 
 
-def _product(form: str, angles: Sequence[Any], rotate: Callable[[int, Any], Any]) -> Any:
-    """The DCM of ``form``: the product of ``rotate(axis, angle)`` over ``DCM_FORMS[form]``, left to right."""
-    out = None
-    for axis, index in DCM_FORMS[form]:
-        r = rotate(axis, angles[index])
-        out = r if out is None else out @ r
-    return out
-
-
 def rotation(axis: int, angle_rad: ArrayLike) -> NDArray[np.float64]:
     """The elementary frame rotation R_axis(angle): components in a frame turned by ``angle_rad``.
 
@@ -131,9 +122,16 @@ def dcm(roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike, form: str
     return _dcm(_angles(roll_rad, pitch_rad, yaw_rad), form)
 
 
-def _dcm(angles: Sequence[NDArray[np.float64]], form: str) -> NDArray[np.float64]:
-    """``dcm`` from checked, broadcast angles (roll, pitch, yaw)."""
-    return _product(form, angles, _rotation)
+def _dcm(angles: Sequence[Any], form: str, rotate: Callable[[int, Any], Any] | None = None) -> Any:
+    """``dcm`` from checked, broadcast angles (roll, pitch, yaw): the product of the rotations of
+    ``DCM_FORMS[form]``, left to right, each ``rotate(axis, angle)`` (NumPy's by default; the
+    torch twin of the attitude model passes its own)."""
+    rotate = _rotation if rotate is None else rotate
+    out = None
+    for axis, index in DCM_FORMS[form]:
+        r = rotate(axis, angles[index])
+        out = r if out is None else out @ r
+    return out
 
 
 def euler_321_dcm(roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike) -> NDArray[np.float64]:

@@ -29,7 +29,6 @@ __all__ = [
     "nonorthogonality_matrix",
     "measure",
     "correct",
-    "random_sensor_model",
     "sphere_directions",
 ]
 
@@ -171,48 +170,6 @@ def correct(measured: ArrayLike, model: SensorModel) -> NDArray[np.float64]:
     if not isinstance(model, SensorModel):
         raise TypeError(f"model must be a SensorModel; got {type(model).__name__}")
     return np.linalg.solve(model.matrix, (m - model.bias).reshape(-1, 3).T).T.reshape(m.shape)
-
-
-def random_sensor_model(
-    rng: np.random.Generator,
-    *,
-    field_magnitude: float = 1.0,
-    bias_fraction: float = 0.1,
-    scale_spread: float = 0.05,
-    misalignment_rad: float = 0.02,
-    soft_iron_spread: float = 0.0,
-    noise_std: float = 0.0,
-) -> SensorModel:
-    """Draw a plausible sensor: each bias component uniform in +/- bias_fraction * field_magnitude.
-
-    Parameters
-    ----------
-    rng : numpy.random.Generator
-        The only source of randomness.
-    field_magnitude : float
-        Typical field magnitude, in the field unit; sets the bias scale.
-    bias_fraction, scale_spread, misalignment_rad, soft_iron_spread : float
-        Half-widths of the uniform draws: bias as a fraction of ``field_magnitude``; scale factors
-        in 1 +/- ``scale_spread``; angles in +/- ``misalignment_rad`` (rad); soft-iron
-        off-diagonal terms of a symmetric matrix in +/- ``soft_iron_spread``.
-    noise_std : float
-        Noise standard deviation, in the field unit.
-    """
-    check_rng(rng)
-    h = as_scalar(field_magnitude, "field_magnitude", positive=True)
-    for name, value in [("bias_fraction", bias_fraction), ("scale_spread", scale_spread),
-                        ("misalignment_rad", misalignment_rad), ("soft_iron_spread", soft_iron_spread)]:
-        if as_scalar(value, name) < 0:
-            raise ValueError(f"{name} must be >= 0; got {value}")
-    upper = rng.uniform(-soft_iron_spread, soft_iron_spread, size=(3, 3))
-    soft = np.eye(3) + np.triu(upper, 1) + np.triu(upper, 1).T
-    return SensorModel(
-        bias=rng.uniform(-bias_fraction, bias_fraction, size=3) * h,
-        scale=1.0 + rng.uniform(-scale_spread, scale_spread, size=3),
-        misalignment_rad=rng.uniform(-misalignment_rad, misalignment_rad, size=3),
-        soft_iron=soft,
-        noise_std=noise_std,
-    )
 
 
 def sphere_directions(n: int, rng: np.random.Generator) -> NDArray[np.float64]:

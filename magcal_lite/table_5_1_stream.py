@@ -39,7 +39,6 @@ __all__ = [
     "stream_record",
     "stream_rows",
     "parameters_from_draws",
-    "draws_from_parameters",
     "trial_parameters",
     "RowMatch",
     "locate_rows",
@@ -76,14 +75,6 @@ def parameters_from_draws(draws: ArrayLike) -> NDArray[np.float64]:
     if np.any((r <= 0) | (r >= 1)):
         raise ValueError("draws must lie in (0, 1), as MATLAB's rand does")
     return np.concatenate([1e-3 * (2.0 * r[..., :2] - 1.0), 0.5 + 0.5 * r[..., 2:]], axis=-1)
-
-
-def draws_from_parameters(params: ArrayLike) -> NDArray[np.float64]:
-    """The inverse maps: the draws ``(..., 4)`` that give (S_x G, S_y G, SF_x, SF_y)."""
-    p = as_float_array(params, "params")
-    if p.ndim < 1 or p.shape[-1] != 4:
-        raise ValueError(f"params must have shape (..., 4): S_x, S_y, SF_x, SF_y; got {p.shape}")
-    return np.concatenate([(p[..., :2] / 1e-3 + 1.0) / 2.0, 2.0 * p[..., 2:] - 1.0], axis=-1)
 
 
 def trial_parameters(trials: ArrayLike) -> NDArray[np.float64]:

@@ -73,7 +73,7 @@ def test_the_torch_rotations_are_the_numpy_ones():
     """The attitude model's torch twin builds A from the same rows (checked through its gravity gradient)."""
     a = np.random.default_rng(9).uniform(-1, 1, size=(4, 3))
     for form in DCM_FORMS:
-        A_t = rotations._product(form, torch.tensor(a.T, dtype=torch.float64), lambda axis, angle: torch.stack(
+        A_t = rotations._dcm(torch.tensor(a.T, dtype=torch.float64), form, lambda axis, angle: torch.stack(
             [torch.stack(row, -1) for row in rotations._rotation_rows(
                 axis, torch.cos(angle), torch.sin(angle), torch.ones_like(angle), torch.zeros_like(angle))], -2))
         np.testing.assert_allclose(A_t.numpy(), dcm(*a.T, form=form), rtol=0, atol=1e-15)

@@ -10,12 +10,21 @@ from magcal_lite.sensors import (
     correct,
     measure,
     nonorthogonality_matrix,
-    random_sensor_model,
     sphere_directions,
 )
 
 PROPERTY = settings(deadline=None, max_examples=50, derandomize=True)
 angles = st.floats(-0.7, 0.7)
+
+
+def random_sensor_model(rng, *, field_magnitude=1.0, bias_fraction=0.1, scale_spread=0.05, misalignment_rad=0.02,
+                        soft_iron_spread=0.0, noise_std=0.0):
+    """A plausible sensor for the property tests: every error drawn uniformly within the given half-widths."""
+    upper = np.triu(rng.uniform(-soft_iron_spread, soft_iron_spread, size=(3, 3)), 1)
+    return SensorModel(bias=rng.uniform(-bias_fraction, bias_fraction, size=3) * field_magnitude,
+                       scale=1.0 + rng.uniform(-scale_spread, scale_spread, size=3),
+                       misalignment_rad=rng.uniform(-misalignment_rad, misalignment_rad, size=3),
+                       soft_iron=np.eye(3) + upper + upper.T, noise_std=noise_std)
 
 
 # --- nonorthogonality_matrix --------------------------------------------------------------------
@@ -105,38 +114,7 @@ def test_noisy_measure_requires_generator(rng):
         measure([1.0, 0.0, 0.0], SensorModel(noise_std=0.1), rng)
 
 
-# --- random_sensor_model / sphere_directions ----------------------------------------------------
-
-@pytest.mark.parametrize("seed", range(5))
-def test_random_sensor_model_ranges(seed):
-    kw = dict(field_magnitude=0.3, bias_fraction=0.2, scale_spread=0.05, misalignment_rad=0.02, soft_iron_spread=0.03)
-    model = random_sensor_model(np.random.default_rng(seed), noise_std=0.004, **kw)
-    assert np.all(np.abs(model.bias) <= kw["bias_fraction"] * kw["field_magnitude"])
-    assert np.all(np.abs(model.scale - 1.0) <= kw["scale_spread"])
-    assert np.all(np.abs(model.misalignment_rad) <= kw["misalignment_rad"])
-    a = model.soft_iron
-    np.testing.assert_array_equal(a, a.T)
-    np.testing.assert_array_equal(np.diag(a), 1.0)
-    assert np.all(np.abs(a[~np.eye(3, dtype=bool)]) <= kw["soft_iron_spread"])
-    assert model.noise_std == 0.004
-
-
-def test_random_sensor_model_draws_are_centred():
-    models = [random_sensor_model(np.random.default_rng(s), scale_spread=0.05, bias_fraction=0.1) for s in range(100)]
-    scale = np.array([m.scale for m in models]) - 1.0
-    bias = np.array([m.bias for m in models])
-    for values, half_width in ((scale, 0.05), (bias, 0.1)):
-        assert values.min() < -0.8 * half_width and values.max() > 0.8 * half_width
-        assert abs(values.mean()) < 0.1 * half_width
-
-
-def test_random_sensor_model_is_reproducible_and_soft_iron_off_by_default():
-    a = random_sensor_model(np.random.default_rng(7))
-    b = random_sensor_model(np.random.default_rng(7))
-    np.testing.assert_array_equal(a.matrix, b.matrix)
-    np.testing.assert_array_equal(a.bias, b.bias)
-    np.testing.assert_array_equal(a.soft_iron, np.eye(3))
-
+# --- sphere_directions ------------------------------------------------------------------------
 
 @pytest.mark.parametrize("n", [1, 10, 1000])
 def test_sphere_directions_unit_norm(n):
@@ -182,15 +160,6 @@ BAD_INPUT = [
     (lambda: correct(np.zeros((4, 2)), GOOD), ValueError, "measured"),
     (lambda: correct([np.inf, 0.0, 0.0], GOOD), ValueError, "measured"),
     (lambda: correct([0.0, 0.0, 0.0], np.eye(3)), TypeError, "model"),
-    (lambda: random_sensor_model(0), TypeError, "rng"),
-    (lambda: random_sensor_model(RNG, field_magnitude=0.0), ValueError, "field_magnitude"),
-    (lambda: random_sensor_model(RNG, field_magnitude="1"), TypeError, "field_magnitude"),
-    (lambda: random_sensor_model(RNG, bias_fraction=np.nan), ValueError, "bias_fraction"),
-    (lambda: random_sensor_model(RNG, bias_fraction="0.1"), TypeError, "bias_fraction"),
-    (lambda: random_sensor_model(RNG, scale_spread=np.inf), ValueError, "scale_spread"),
-    (lambda: random_sensor_model(RNG, misalignment_rad=np.nan), ValueError, "misalignment_rad"),
-    (lambda: random_sensor_model(RNG, soft_iron_spread=np.nan), ValueError, "soft_iron_spread"),
-    (lambda: random_sensor_model(RNG, noise_std=-1.0), ValueError, "noise_std"),
     (lambda: sphere_directions(0, RNG), ValueError, "n"),
     (lambda: sphere_directions(2.0, RNG), ValueError, "n"),
     (lambda: sphere_directions(True, RNG), ValueError, "n"),

@@ -64,9 +64,8 @@ def test_data_file_records_the_stream_and_the_misprints():
     assert "mantissa" in rec["note"]
 
 
-def test_parameter_maps_invert():
+def test_parameter_map_is_the_thesis_scaling():
     r = np.array([[0.1, 0.5, 0.9, 0.25]])
-    np.testing.assert_allclose(T.draws_from_parameters(T.parameters_from_draws(r)), r, rtol=1e-14)
     np.testing.assert_allclose(T.parameters_from_draws(r), [[-8e-4, 0.0, 0.95, 0.625]], rtol=1e-14)
 
 
@@ -112,7 +111,6 @@ def test_noise_scan_would_find_noise_that_was_made_of_the_stream():
 @pytest.mark.parametrize("call, exc, match", [
     (lambda: T.parameters_from_draws([0.5, 0.5, 0.5]), ValueError, r"draws must have shape \(\.\.\., 4\)"),
     (lambda: T.parameters_from_draws([0.5, 0.5, 0.5, 1.5]), ValueError, "draws must lie in"),
-    (lambda: T.draws_from_parameters(np.zeros((2, 3))), ValueError, "params must have shape"),
     (lambda: T.trial_parameters([-1]), ValueError, "trials must be non-negative integers"),
     (lambda: T.trial_parameters([1.5]), ValueError, "trials must be"),
     (lambda: T.locate_rows([{"bias_x": 0.0}]), ValueError, r"printed_rows\[0\]"),
