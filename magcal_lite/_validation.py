@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import functools
+from collections.abc import Callable, Iterable
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -101,6 +103,29 @@ def check_rng(rng: object, name: str = "rng") -> np.random.Generator:
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"{name} must be a numpy.random.Generator (numpy.random.default_rng(seed)); got {type(rng).__name__}")
     return rng
+
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def rng_keyword(position: int) -> Callable[[_F], _F]:
+    """Make ``rng`` keyword-only while a call that passes it at its former ``position`` still works.
+
+    The decorated function declares ``rng`` after ``*``; a positional argument at index
+    ``position`` (counted from 0) is handed over as ``rng=``, so that the callers written before
+    the change run unchanged.
+    """
+    def decorate(fn: _F) -> _F:
+        @functools.wraps(fn)
+        def call(*args: Any, **kwargs: Any) -> Any:
+            if len(args) > position and "rng" not in kwargs:
+                kwargs["rng"] = args[position]
+                args = args[:position] + args[position + 1:]
+            return fn(*args, **kwargs)
+
+        return call  # type: ignore[return-value]
+
+    return decorate
 
 
 def as_square_matrix(value: ArrayLike, name: str, size: int | None = None) -> NDArray[np.float64]:

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite._validation import as_count, as_float_array, as_scalar, check_choice, check_rng
+from magcal_lite._validation import as_count, as_float_array, as_scalar, check_choice, check_rng, rng_keyword
 
 __all__ = [
     "ACTIVATIONS",
@@ -191,11 +191,13 @@ class GradientCheck:
     numeric: NDArray[np.float64] = field(repr=False)
 
 
+@rng_keyword(2)
 def init_mlp(
     sizes: Sequence[int],
     activations: Sequence[Activation | str] | Activation | str,
-    rng: np.random.Generator,
     scale: float = 0.5,
+    *,
+    rng: np.random.Generator,
 ) -> MLP:
     """Small random initial weights (thesis §3.2 training step 1), seeded through ``rng``.
 

@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import ann, heading
 from magcal_lite import field as fieldmodel
-from magcal_lite._validation import as_count, as_float_array, as_scalar, check_choice, check_rng
+from magcal_lite._validation import as_count, as_float_array, as_scalar, check_choice, check_rng, rng_keyword
 from magcal_lite.constants import ANN_EXAMPLE, ANN_HIDDEN_NEURONS, ANN_NOISE_FRACTION_X, ANN_SCALE_RANGE, thesis_tables
 from magcal_lite.rotations import rotation
 
@@ -210,10 +210,11 @@ def table_5_1_parameters(printed: bool = False) -> TrialParameters:
     return TrialParameters(*(np.array([r[k] for r in rows]) for k in keys))
 
 
+@rng_keyword(1)
 def draw_parameters(
     n_trials: int,
-    rng: np.random.Generator,
     *,
+    rng: np.random.Generator,
     bias_max_G: float = 1e-3,
     scale_range: tuple[float, float] = ANN_SCALE_RANGE,
     declination_max_deg: float = 25.0,
@@ -246,10 +247,11 @@ def _rotate_heading(x: NDArray[np.float64], y: NDArray[np.float64], delta_deg: f
     return z.real, z.imag
 
 
+@rng_keyword(1)
 def make_heading_data(
     params: TrialParameters,
-    rng: np.random.Generator,
     *,
+    rng: np.random.Generator,
     n_headings: int = 360,
     noise_fraction: float = ANN_NOISE_FRACTION_X,
     noise_model: str = "absolute",
@@ -359,10 +361,11 @@ def apply_affine(inputs: ArrayLike, a: ArrayLike, c: ArrayLike) -> NDArray[np.fl
     return as_float_array(inputs, "inputs") @ as_float_array(a, "a") + as_float_array(c, "c")[..., None, :]
 
 
+@rng_keyword(1)
 def train_calibration_net(
     data: HeadingData,
-    rng: np.random.Generator,
     *,
+    rng: np.random.Generator,
     hidden: int = ANN_HIDDEN_NEURONS,
     activation: str = "linear",
     epochs: int = 200,
@@ -377,7 +380,7 @@ def train_calibration_net(
     if not isinstance(data, HeadingData):
         raise TypeError(f"data must be HeadingData; got {type(data).__name__}")
     sx, st = MinMaxScaling.fit(data.measured), MinMaxScaling.fit(data.target)
-    net = ann.init_mlp((2, hidden, 2), (activation, "linear"), rng)
+    net = ann.init_mlp((2, hidden, 2), (activation, "linear"), rng=rng)
     result = ann.train(net, sx.apply(data.measured), st.apply(data.target), epochs=epochs, learning_rate=learning_rate, momentum=momentum)
     return result, sx, st
 
@@ -390,10 +393,11 @@ def heading_errors_deg(calibrated: ArrayLike, true_heading_deg: ArrayLike) -> ND
     return heading.heading_error_deg(heading.heading_deg(c[..., 0], c[..., 1]), true_heading_deg)
 
 
+@rng_keyword(1)
 def run_trials(
     params: TrialParameters,
-    rng: np.random.Generator,
     *,
+    rng: np.random.Generator,
     method: str = "ann",
     evaluation: str = "fresh",
     n_headings: int = 360,
@@ -430,7 +434,7 @@ def run_trials(
     check_choice(evaluation, "evaluation", ("fresh", "training"))
 
     def turn(k: int) -> HeadingData:
-        return make_heading_data(params.trial(k), rng, n_headings=n_headings, noise_fraction=noise_fraction, noise_model=noise_model, **geometry)
+        return make_heading_data(params.trial(k), rng=rng, n_headings=n_headings, noise_fraction=noise_fraction, noise_model=noise_model, **geometry)
 
     fits = [turn(k) for k in range(len(params))]
     tests = [turn(k) for k in range(len(params))] if evaluation == "fresh" else fits
@@ -442,7 +446,7 @@ def run_trials(
     else:
         rows = []
         for d, xt in zip(fits, x_test):
-            result, sx, st = train_calibration_net(d, rng, epochs=epochs, learning_rate=learning_rate, momentum=momentum)
+            result, sx, st = train_calibration_net(d, rng=rng, epochs=epochs, learning_rate=learning_rate, momentum=momentum)
             rows.append(heading_errors_deg(st.invert(ann.forward(result.net, sx.apply(xt))), alpha))
         err = np.stack(rows)
     return TrialErrors(err.mean(axis=-1), np.sqrt(np.mean(err**2, axis=-1)), method)

@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import constants as C
-from magcal_lite._validation import as_count, as_float_array, as_scalar, as_vectors, check_choice, check_rng
+from magcal_lite._validation import as_count, as_float_array, as_scalar, as_vectors, check_choice, check_rng, rng_keyword
 from magcal_lite.rotations import DCM_FORMS, _dcm, _dcm_partials, _rotation_rows, dcm, dcm_partials, rotation, skew
 
 __all__ = [
@@ -376,25 +376,33 @@ class Trajectory:
     states : numpy.ndarray, shape (..., n_steps + 1, 6)
         True states, k = 0 ... n_steps.
     measurements : numpy.ndarray, shape (..., n_steps + 1, 6)
-        z_k = x_k + sigma * randn; row k = 0 is the initial state, not used by the filters.
-    sigma : numpy.ndarray, shape (6,)
-        The measurement standard deviations used, in the state's units.
+        z_k = x_k + measurement_std * randn; row k = 0 is the initial state, not used by the
+        filters.
+    measurement_std : numpy.ndarray, shape (6,)
+        The measurement standard deviations used, in the state's units (rad, rad/s).
     """
 
     t_s: NDArray[np.float64]
     states: NDArray[np.float64]
     measurements: NDArray[np.float64]
-    sigma: NDArray[np.float64]
+    measurement_std: NDArray[np.float64]
+
+    @property
+    def sigma(self) -> NDArray[np.float64]:
+        """The former name of ``measurement_std``."""
+        return self.measurement_std
 
 
+@rng_keyword(2)
 def simulate(
     n_steps: int,
     params: AttitudeParams,
-    rng: np.random.Generator,
     *,
-    sigma: ArrayLike | None = None,
+    rng: np.random.Generator,
+    measurement_std: ArrayLike | None = None,
     n_trials: int | None = None,
     process_noise_std: ArrayLike = 0.0,
+    sigma: ArrayLike | None = None,
 ) -> Trajectory:
     """Simulate eq. 5.1 from ``params.initial_state`` and measure every state with white noise.
 
@@ -405,7 +413,7 @@ def simulate(
     params : AttitudeParams
     rng : numpy.random.Generator
         The only source of randomness.
-    sigma : array_like, shape (6,), optional
+    measurement_std : array_like, shape (6,), optional
         Measurement noise standard deviations in the state's units (rad, rad/s); default
         ``thesis_measurement_std()`` (the thesis's figures read in degrees).
     n_trials : int, optional
@@ -413,13 +421,19 @@ def simulate(
     process_noise_std : float or array_like, shape (6,)
         Standard deviation of white noise added to the state after each step (the thesis's
         truth has none: 0).
+    sigma : array_like, shape (6,), optional
+        The former name of ``measurement_std``, still accepted.
     """
     as_count(n_steps, "n_steps")
     p = _check_params(params)
     check_rng(rng)
-    sig = thesis_measurement_std() if sigma is None else as_float_array(sigma, "sigma")
+    if sigma is not None and measurement_std is not None:
+        raise TypeError("give measurement_std or its former name sigma, not both")
+    name = "measurement_std" if sigma is None else "sigma"
+    std = measurement_std if sigma is None else sigma
+    sig = thesis_measurement_std() if std is None else as_float_array(std, name)
     if sig.shape != (6,) or np.any(sig < 0):
-        raise ValueError(f"sigma must hold six standard deviations >= 0; got {sig}")
+        raise ValueError(f"{name} must hold six standard deviations >= 0; got {sig}")
     q = as_float_array(process_noise_std, "process_noise_std")
     if q.shape not in ((), (6,)):
         raise ValueError(f"process_noise_std must be a number or six numbers (rad and rad/s per step); got shape {q.shape}")
@@ -439,4 +453,4 @@ def simulate(
         states[..., k, :] = x
     measurements = states + sig * rng.standard_normal(states.shape)
     t = p.time_step_s * np.arange(int(n_steps) + 1)
-    return Trajectory(t_s=t, states=states, measurements=measurements, sigma=sig)
+    return Trajectory(t_s=t, states=states, measurements=measurements, measurement_std=sig)

@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite._validation import as_float_array, as_vectors, check_rng
+from magcal_lite._validation import as_float_array, as_vectors, check_rng, rng_keyword
 from magcal_lite.rotations import skew
 
 __all__ = [
@@ -299,7 +299,7 @@ def attitude_error_vector(A_est: ArrayLike, A_true: ArrayLike) -> NDArray[np.flo
     return v * scale[..., None]
 
 
-def attitude_information(body: ArrayLike, sigma_rad: ArrayLike) -> NDArray[np.float64]:
+def attitude_information(body: ArrayLike, noise_std_rad: ArrayLike) -> NDArray[np.float64]:
     r"""The Fisher information of the attitude error angles, rad^-2, shape (..., 3, 3).
 
     Under the QUEST measurement model (Shuster & Oh 1981), each unit vector is measured with an
@@ -315,30 +315,30 @@ def attitude_information(body: ArrayLike, sigma_rad: ArrayLike) -> NDArray[np.fl
     ----------
     body : array_like, shape (..., n, 3)
         The true (or estimated) body-frame directions, n >= 1.
-    sigma_rad : array_like, shape (..., n)
+    noise_std_rad : array_like, shape (..., n)
         Each direction's error per perpendicular axis, rad, positive.
     """
     b = as_vectors(body, "body")
     if b.ndim < 2:
         raise ValueError(f"body must have shape (..., n, 3); got {b.shape}")
     b = _unit(b, "body")
-    s = as_float_array(sigma_rad, "sigma_rad")
+    s = as_float_array(noise_std_rad, "noise_std_rad")
     if s.ndim < 1 or s.shape[-1] != b.shape[-2]:
-        raise ValueError(f"sigma_rad must have shape (..., {b.shape[-2]}), one per vector; got {s.shape}")
+        raise ValueError(f"noise_std_rad must have shape (..., {b.shape[-2]}), one per vector; got {s.shape}")
     if np.any(s <= 0):
-        raise ValueError("sigma_rad must be positive (a standard deviation, rad)")
+        raise ValueError("noise_std_rad must be positive (a standard deviation, rad)")
     eye = np.eye(3)
     return np.einsum("...k,...kij->...ij", s**-2.0, eye - b[..., :, None] * b[..., None, :])
 
 
-def attitude_covariance(body: ArrayLike, sigma_rad: ArrayLike) -> NDArray[np.float64]:
+def attitude_covariance(body: ArrayLike, noise_std_rad: ArrayLike) -> NDArray[np.float64]:
     r"""The Cramér-Rao covariance of the attitude error angles, :math:`P = F^{-1}`, rad^2, (..., 3, 3).
 
     ``F`` from :func:`attitude_information`; the optimal (q-method, SVD) solution attains it to
     first order. Raises ValueError when F is singular (all directions parallel: one axis is
     unobservable).
     """
-    F = attitude_information(body, sigma_rad)
+    F = attitude_information(body, noise_std_rad)
     b = _unit(as_vectors(body, "body"), "body")
     eig = np.linalg.eigvalsh(np.einsum("...ki,...kj->...ij", b, b))     # the directions' scatter
     if np.any(eig[..., 1] <= PARALLEL_TOLERANCE**2 * eig[..., 2]):
@@ -347,30 +347,31 @@ def attitude_covariance(body: ArrayLike, sigma_rad: ArrayLike) -> NDArray[np.flo
     return np.linalg.inv(F)
 
 
-def perturb_directions(directions: ArrayLike, sigma_rad: ArrayLike, rng: np.random.Generator) -> NDArray[np.float64]:
+@rng_keyword(2)
+def perturb_directions(directions: ArrayLike, noise_std_rad: ArrayLike, *, rng: np.random.Generator) -> NDArray[np.float64]:
     r"""Noisy unit vectors under the QUEST measurement model, shape of ``directions``.
 
     :math:`\hat{\mathbf v}' = (\hat{\mathbf v} + \sigma(I - \hat{\mathbf v}\hat{\mathbf v}^\mathsf{T})\mathbf n)
-    /|\cdot|` with :math:`\mathbf n \sim \mathcal N(0, I)`: an error of ``sigma_rad`` (rad) on each
+    /|\cdot|` with :math:`\mathbf n \sim \mathcal N(0, I)`: an error of ``noise_std_rad`` (rad) on each
     axis perpendicular to the vector, to first order.
 
     Parameters
     ----------
     directions : array_like, shape (..., 3)
         The true directions (normalised here).
-    sigma_rad : array_like, broadcastable to ``directions.shape[:-1]``
+    noise_std_rad : array_like, broadcastable to ``directions.shape[:-1]``
         Standard deviation per perpendicular axis, rad, >= 0.
     rng : numpy.random.Generator
     """
     v = _unit(as_vectors(directions, "directions"), "directions")
-    s = as_float_array(sigma_rad, "sigma_rad")
+    s = as_float_array(noise_std_rad, "noise_std_rad")
     if np.any(s < 0):
-        raise ValueError("sigma_rad must be >= 0 (a standard deviation, rad)")
+        raise ValueError("noise_std_rad must be >= 0 (a standard deviation, rad)")
     check_rng(rng)
     try:
         s = np.broadcast_to(s, v.shape[:-1])[..., None]
     except ValueError:
-        raise ValueError(f"sigma_rad {s.shape} must broadcast to {v.shape[:-1]}") from None
+        raise ValueError(f"noise_std_rad {s.shape} must broadcast to {v.shape[:-1]}") from None
     n = rng.standard_normal(v.shape)
     n -= np.sum(n * v, axis=-1, keepdims=True) * v
     out = v + s * n

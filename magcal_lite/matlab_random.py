@@ -102,8 +102,8 @@ class MatlabRandom:
         return np.argsort(self._draw(n), kind="stable") + 1
 
 
-def matlab_uniform_stream(count: int, *, start: int = 0, seed: int = MATLAB_DEFAULT_SEED) -> NDArray[np.float64]:
-    """Draws ``start`` to ``start + count - 1`` of MATLAB's ``rand`` stream from ``seed``, as a vector."""
+def matlab_uniform_stream(n_draws: int, *, start: int = 0, seed: int = MATLAB_DEFAULT_SEED) -> NDArray[np.float64]:
+    """Draws ``start`` to ``start + n_draws - 1`` of MATLAB's ``rand`` stream from ``seed``, as a vector."""
     source = MatlabRandom(seed)
     source.skip(as_count(start, "start", minimum=0))
-    return source._draw(as_count(count, "count", minimum=0))
+    return source._draw(as_count(n_draws, "n_draws", minimum=0))

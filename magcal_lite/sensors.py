@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite._validation import as_count, as_float_array, as_matrix, as_scalar, as_vectors, check_rng
+from magcal_lite._validation import as_count, as_float_array, as_matrix, as_scalar, as_vectors, check_rng, rng_keyword
 
 __all__ = [
     "SensorModel",
@@ -123,7 +123,8 @@ class SensorModel:
         return np.diag(self.scale) @ n @ self.soft_iron
 
 
-def measure(field_true: ArrayLike, model: SensorModel, rng: np.random.Generator | None = None) -> NDArray[np.float64]:
+@rng_keyword(2)
+def measure(field_true: ArrayLike, model: SensorModel, *, rng: np.random.Generator | None = None) -> NDArray[np.float64]:
     """What the magnetometer reads for a true field: m = T B + b + v.
 
     Parameters
@@ -172,9 +173,10 @@ def correct(measured: ArrayLike, model: SensorModel) -> NDArray[np.float64]:
     return np.linalg.solve(model.matrix, (m - model.bias).reshape(-1, 3).T).T.reshape(m.shape)
 
 
-def sphere_directions(n: int, rng: np.random.Generator) -> NDArray[np.float64]:
-    """``n`` unit vectors drawn uniformly on the sphere, shape (n, 3)."""
-    n = as_count(n, "n")
+@rng_keyword(1)
+def sphere_directions(n_directions: int, *, rng: np.random.Generator) -> NDArray[np.float64]:
+    """``n_directions`` unit vectors drawn uniformly on the sphere, shape (n_directions, 3)."""
+    n = as_count(n_directions, "n_directions")
     check_rng(rng)
     v = rng.normal(size=(int(n), 3))
     return v / np.linalg.norm(v, axis=1, keepdims=True)

@@ -248,7 +248,7 @@ def noise_from_stream_scan(transform: str = "uniform", *, n_headings: int = 360,
     for k, trial in enumerate(PRINTED_TRIALS):
         noise = transforms[transform](stream[DRAWS_PER_TRIAL * trial + offsets[:, None] + np.arange(per_normal * n)])
         p = rows.trial(k)
-        inputs = np.stack([cal.make_heading_data(p, np.random.default_rng(0), n_headings=n, noise_fraction=0.0).measured] * offsets.size)
+        inputs = np.stack([cal.make_heading_data(p, rng=np.random.default_rng(0), n_headings=n, noise_fraction=0.0).measured] * offsets.size)
         # the noise enters x before the declination turns the vector: add it, turned the same way
         turn = np.exp(-1j * np.radians(p.declination_deg[0]))
         inputs = inputs + noise_fraction * cal.HORIZONTAL_FIELD_G * np.stack([noise * turn.real, noise * turn.imag], -1)

@@ -164,6 +164,19 @@ def test_only_the_213_dcm_obeys_the_kinematics():
 
 # --- measurements and simulation -----------------------------------------------------------------
 
+def test_simulate_takes_rng_and_measurement_std_by_keyword_and_the_former_names_alike():
+    p = AttitudeParams()
+    std = np.full(6, 1e-3)
+    new = simulate(4, p, rng=np.random.default_rng(2), measurement_std=std, n_trials=3)
+    old = simulate(4, p, np.random.default_rng(2), sigma=std, n_trials=3)
+    np.testing.assert_array_equal(new.measurements, old.measurements)
+    np.testing.assert_array_equal(old.sigma, new.measurement_std)
+    with pytest.raises(TypeError, match="not both"):
+        simulate(4, p, rng=np.random.default_rng(2), measurement_std=std, sigma=std)
+    with pytest.raises(ValueError, match="measurement_std"):
+        simulate(4, p, rng=np.random.default_rng(2), measurement_std=[0.1])
+
+
 def test_thesis_sigma_in_both_units():
     np.testing.assert_array_equal(thesis_measurement_std("rad"), [0.0289] * 3 + [0.0069] * 3)
     np.testing.assert_allclose(thesis_measurement_std("deg"), np.radians([0.0289] * 3 + [0.0069] * 3))

@@ -195,9 +195,9 @@ def test_perturbed_directions_follow_the_quest_model(rng):
     (lambda: ad.attitude_error_deg(2 * np.eye(3), np.eye(3)), "A_est must hold proper rotation"),
     (lambda: ad.attitude_error_deg(np.eye(3), np.diag([1.0, 1.0, -1.0])), "A_true must hold proper rotation"),
     (lambda: ad.attitude_error_vector(np.eye(3), np.eye(2)), r"A_true must have shape"),
-    (lambda: ad.attitude_information(np.eye(3), [0.1, 0.1]), "sigma_rad must have shape"),
-    (lambda: ad.attitude_information(np.eye(3), [0.1, 0.0, 0.1]), "sigma_rad must be positive"),
-    (lambda: ad.perturb_directions(np.eye(3), -1.0, np.random.default_rng(0)), "sigma_rad must be >= 0"),
+    (lambda: ad.attitude_information(np.eye(3), [0.1, 0.1]), "noise_std_rad must have shape"),
+    (lambda: ad.attitude_information(np.eye(3), [0.1, 0.0, 0.1]), "noise_std_rad must be positive"),
+    (lambda: ad.perturb_directions(np.eye(3), -1.0, np.random.default_rng(0)), "noise_std_rad must be >= 0"),
 ])
 def test_bad_input_names_the_argument(call, match):
     with pytest.raises(ValueError, match=match):

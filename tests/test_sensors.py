@@ -160,9 +160,9 @@ BAD_INPUT = [
     (lambda: correct(np.zeros((4, 2)), GOOD), ValueError, "measured"),
     (lambda: correct([np.inf, 0.0, 0.0], GOOD), ValueError, "measured"),
     (lambda: correct([0.0, 0.0, 0.0], np.eye(3)), TypeError, "model"),
-    (lambda: sphere_directions(0, RNG), ValueError, "n"),
-    (lambda: sphere_directions(2.0, RNG), ValueError, "n"),
-    (lambda: sphere_directions(True, RNG), ValueError, "n"),
+    (lambda: sphere_directions(0, RNG), ValueError, "n_directions"),
+    (lambda: sphere_directions(2.0, RNG), ValueError, "n_directions"),
+    (lambda: sphere_directions(True, RNG), ValueError, "n_directions"),
     (lambda: sphere_directions(3, None), TypeError, "rng"),
 ]
 

@@ -137,3 +137,21 @@ def test_check_rng_names_the_argument():
     assert _validation.check_rng(rng) is rng
     with pytest.raises(TypeError, match="noise_rng must be a numpy.random.Generator"):
         _validation.check_rng(42, "noise_rng")
+
+
+# --- rng_keyword ---------------------------------------------------------------------------------
+
+def test_rng_keyword_takes_the_former_positional_rng_and_the_keyword_alike():
+    import inspect
+
+    @_validation.rng_keyword(1)
+    def draw(n_draws, scale=1.0, *, rng):
+        return scale * rng.uniform(size=n_draws)
+
+    assert inspect.signature(draw).parameters["rng"].kind is inspect.Parameter.KEYWORD_ONLY
+    by_keyword = draw(3, rng=np.random.default_rng(1))
+    np.testing.assert_array_equal(draw(3, np.random.default_rng(1)), by_keyword)
+    np.testing.assert_array_equal(draw(3, np.random.default_rng(1), 2.0), 2 * by_keyword)
+    np.testing.assert_array_equal(draw(3, 2.0, rng=np.random.default_rng(1)), 2 * by_keyword)
+    with pytest.raises(TypeError, match="rng"):
+        draw(3)
