@@ -123,6 +123,7 @@ def rng_keyword(position: int) -> Callable[[_F], _F]:
                 args = args[:position] + args[position + 1:]
             return fn(*args, **kwargs)
 
+        call.__kwdefaults__ = fn.__kwdefaults__          # read by callers that look up a default
         return call  # type: ignore[return-value]
 
     return decorate

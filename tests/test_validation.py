@@ -149,6 +149,14 @@ def test_rng_keyword_takes_the_former_positional_rng_and_the_keyword_alike():
         return scale * rng.uniform(size=n_draws)
 
     assert inspect.signature(draw).parameters["rng"].kind is inspect.Parameter.KEYWORD_ONLY
+    assert draw.__kwdefaults__ is None
+
+    @_validation.rng_keyword(0)
+    def scaled(*, rng, scale=2.0):
+        return scale * rng.uniform()
+
+    assert scaled.__kwdefaults__ == {"scale": 2.0}
+    assert scaled(np.random.default_rng(1)) == scaled(rng=np.random.default_rng(1))
     by_keyword = draw(3, rng=np.random.default_rng(1))
     np.testing.assert_array_equal(draw(3, np.random.default_rng(1)), by_keyword)
     np.testing.assert_array_equal(draw(3, np.random.default_rng(1), 2.0), 2 * by_keyword)
