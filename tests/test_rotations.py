@@ -166,3 +166,14 @@ def test_field_attitude_jacobian_matches_finite_differences():
         np.testing.assert_allclose(J[..., j], fd, atol=1e-8)
     with pytest.raises(ValueError, match="reference"):
         rotations.field_attitude_jacobian(np.ones((20, 2)), *ang.T)
+
+
+def test_tilt_compensation_is_the_level_frame_of_the_321_rotation_without_yaw():
+    """Eq. 2.2, written out in heading.py as the thesis prints it, is (R1(roll) R2(pitch))^T m, first two rows."""
+    from magcal_lite import heading
+
+    rng = np.random.default_rng(12)
+    m = rng.normal(size=(25, 3))
+    roll_deg, pitch_deg = rng.uniform(-40, 40, size=(2, 25))
+    level = np.einsum("kji,kj->ki", rotations.euler_321_dcm(np.radians(roll_deg), np.radians(pitch_deg), 0.0), m)
+    np.testing.assert_allclose(np.stack(heading.tilt_compensate(m, roll_deg, pitch_deg), -1), level[:, :2], atol=1e-14)
