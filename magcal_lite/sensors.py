@@ -22,14 +22,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite._validation import as_count, as_float_array, as_matrix, as_scalar, as_vectors, check_rng
+from magcal_lite._validation import as_count, as_float_array, as_matrix, as_scalar, as_vectors, check_rng, rng_keyword
 
 __all__ = [
     "SensorModel",
     "nonorthogonality_matrix",
     "measure",
     "correct",
-    "random_sensor_model",
     "sphere_directions",
 ]
 
@@ -124,7 +123,8 @@ class SensorModel:
         return np.diag(self.scale) @ n @ self.soft_iron
 
 
-def measure(field_true: ArrayLike, model: SensorModel, rng: np.random.Generator | None = None) -> NDArray[np.float64]:
+@rng_keyword(2)
+def measure(field_true: ArrayLike, model: SensorModel, *, rng: np.random.Generator | None = None) -> NDArray[np.float64]:
     """What the magnetometer reads for a true field: m = T B + b + v.
 
     Parameters
@@ -173,51 +173,10 @@ def correct(measured: ArrayLike, model: SensorModel) -> NDArray[np.float64]:
     return np.linalg.solve(model.matrix, (m - model.bias).reshape(-1, 3).T).T.reshape(m.shape)
 
 
-def random_sensor_model(
-    rng: np.random.Generator,
-    *,
-    field_magnitude: float = 1.0,
-    bias_fraction: float = 0.1,
-    scale_spread: float = 0.05,
-    misalignment_rad: float = 0.02,
-    soft_iron_spread: float = 0.0,
-    noise_std: float = 0.0,
-) -> SensorModel:
-    """Draw a plausible sensor: each bias component uniform in +/- bias_fraction * field_magnitude.
-
-    Parameters
-    ----------
-    rng : numpy.random.Generator
-        The only source of randomness.
-    field_magnitude : float
-        Typical field magnitude, in the field unit; sets the bias scale.
-    bias_fraction, scale_spread, misalignment_rad, soft_iron_spread : float
-        Half-widths of the uniform draws: bias as a fraction of ``field_magnitude``; scale factors
-        in 1 +/- ``scale_spread``; angles in +/- ``misalignment_rad`` (rad); soft-iron
-        off-diagonal terms of a symmetric matrix in +/- ``soft_iron_spread``.
-    noise_std : float
-        Noise standard deviation, in the field unit.
-    """
-    check_rng(rng)
-    h = as_scalar(field_magnitude, "field_magnitude", positive=True)
-    for name, value in [("bias_fraction", bias_fraction), ("scale_spread", scale_spread),
-                        ("misalignment_rad", misalignment_rad), ("soft_iron_spread", soft_iron_spread)]:
-        if as_scalar(value, name) < 0:
-            raise ValueError(f"{name} must be >= 0; got {value}")
-    upper = rng.uniform(-soft_iron_spread, soft_iron_spread, size=(3, 3))
-    soft = np.eye(3) + np.triu(upper, 1) + np.triu(upper, 1).T
-    return SensorModel(
-        bias=rng.uniform(-bias_fraction, bias_fraction, size=3) * h,
-        scale=1.0 + rng.uniform(-scale_spread, scale_spread, size=3),
-        misalignment_rad=rng.uniform(-misalignment_rad, misalignment_rad, size=3),
-        soft_iron=soft,
-        noise_std=noise_std,
-    )
-
-
-def sphere_directions(n: int, rng: np.random.Generator) -> NDArray[np.float64]:
-    """``n`` unit vectors drawn uniformly on the sphere, shape (n, 3)."""
-    n = as_count(n, "n")
+@rng_keyword(1)
+def sphere_directions(n_directions: int, *, rng: np.random.Generator) -> NDArray[np.float64]:
+    """``n_directions`` unit vectors drawn uniformly on the sphere, shape (n_directions, 3)."""
+    n = as_count(n_directions, "n_directions")
     check_rng(rng)
     v = rng.normal(size=(int(n), 3))
     return v / np.linalg.norm(v, axis=1, keepdims=True)
