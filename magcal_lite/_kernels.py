@@ -169,7 +169,7 @@ def run_ekf(kf: Any, z: NDArray[np.float64], truth: NDArray[np.float64] | None, 
     if bad:
         return None
     kf.x, kf.P, kf.y, kf.S, kf.nis = out["x_end"], out["P_end"], out["y_end"], out["S_end"], out["nis_end"]
-    return FilterHistory(x=out["xs"], P_diag=out["pd"], y=out["ys"], nis=out["nis"],
+    return FilterHistory(x=out["xs"], P_diag=out["pd"], y=out["ys"], nis=out["nis"], updated=~np.isnan(z).any(axis=-1),
                          nees=out["nees"] if truth is not None else None,
                          roll_crossings=out["cross"] if kf.roll_index is not None else None)
 

@@ -642,29 +642,18 @@ def augmented_ekf_bias(data: EstimationData, *, measured_states: Sequence[int] =
                        p0_diag: ArrayLike | None = None, q_bias: float = 0.0) -> NDArray[np.float64]:
     """The bias from the nine-state EKF (``ekf.BiasEKFModel``: bias in the state), shape (N, 3), G.
 
-    Q = 0.001 on the six attitude states (the thesis's) and ``q_bias`` on the constant bias;
-    R = the thesis's sigmas on the measured states and sigma_m^2 on the magnetometer;
-    P0 = ``p0_diag`` (default: 10 on the attitude states, as the thesis, and (0.05 G)^2 on the bias).
-    The estimate is the filter's bias after the last step.
+    The filter of ``ekf.bias_filter``: Q = 0.001 on the six attitude states (the thesis's) and
+    ``q_bias`` on the constant bias; R = the thesis's sigmas on the measured states (in the
+    setup's ``sigma_unit``) and sigma_m^2 on the magnetometer; P0 = ``p0_diag`` (default: 10 on
+    the attitude states, as the thesis, and (0.05 G)^2 on the bias). The estimate is the
+    filter's bias after the last step.
     """
     d = _check_data(data)
-    idx = list(measured_states)
-    model = ekf.BiasEKFModel(d.setup.params, d.reference_field_G, measured_states=tuple(idx))
-    s = d.setup.magnetometer_std_G
-    qb = as_scalar(q_bias, "q_bias")
-    if qb < 0:
-        raise ValueError(f"q_bias must be >= 0 (G^2 per step); got {qb}")
-    Q = np.diag([C.EKF_Q_SCALE] * 6 + [qb] * 3)
-    R = np.diag(list(attitude.thesis_measurement_std(d.setup.sigma_unit)[idx] ** 2) + [s**2] * 3)
-    p0 = np.array([C.EKF_P0_SCALE] * 6 + [0.05**2] * 3) if p0_diag is None else as_float_array(p0_diag, "p0_diag")
-    if p0.shape != (9,) or np.any(p0 <= 0):
-        raise ValueError(f"p0_diag must hold nine positive variances; got {p0}")
-    x0 = np.tile(list(d.setup.params.initial_state) + [0.0, 0.0, 0.0], (d.n_trials, 1))
-    kf = ekf.BatchExtendedKalmanFilter(model.f, model.F_jacobian, lambda x: model.h(x, 0), lambda x: model.H_jacobian(x, 0),
-                                       Q, R, x0, np.diag(p0))
-    z = np.concatenate([d.measured_states[:, 1:, idx], d.magnetometer_G[:, 1:]], axis=-1)
-    hist = ekf.run_filter(kf, z, measurement_model=model.measurement_model)
-    return hist.x[:, -1, 6:]
+    model = ekf.BiasEKFModel(d.setup.params, d.reference_field_G, measured_states=tuple(measured_states))
+    kf = ekf.bias_filter(model, d.setup.magnetometer_std_G, d.n_trials, sigma_unit=d.setup.sigma_unit,
+                         p0_diag=p0_diag, q_bias=q_bias)
+    z = np.concatenate([d.measured_states[:, 1:, list(model.measured_states)], d.magnetometer_G[:, 1:]], axis=-1)
+    return ekf.run_filter(kf, z, measurement_model=model.measurement_model).x[:, -1, 6:]
 
 
 def attitude_independent_bias(data: EstimationData) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:

@@ -101,6 +101,18 @@ EKF_Q_SCALE: float = 0.001
 EKF_SIGMA_ATTITUDE: float = 0.0289
 EKF_SIGMA_RATE: float = 0.0069
 
+#: Standard deviation of the prior on a magnetometer bias, G: a tenth of the field's 0.5 G scale
+#: (our choice; the thesis's nine-state filter does not exist).
+BIAS_P0_STD_G: float = 0.05
+
+#: P0 of the nine-state bias EKF (attitude, rates, bias), variances: the thesis's 10 on the six
+#: attitude states (rad^2, (rad/s)^2) and BIAS_P0_STD_G^2 on the bias (G^2).
+BIAS_EKF_P0_DIAG: tuple[float, ...] = (EKF_P0_SCALE,) * 6 + (BIAS_P0_STD_G**2,) * 3
+
+#: An informed prior for the nine-state EKF, standard deviations: 0.1 rad on the angles,
+#: 1e-3 rad/s on the rates, BIAS_P0_STD_G on the bias (the EKF chapter's "informed P0").
+INFORMED_P0_STD: tuple[float, ...] = (0.1,) * 3 + (1e-3,) * 3 + (BIAS_P0_STD_G,) * 3
+
 #: Gyro (attitude) error of Table 5.3: 0.0289 randn, degrees as printed.
 TABLE_5_3_ATTITUDE_NOISE_DEG: float = 0.0289
 

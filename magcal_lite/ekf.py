@@ -32,8 +32,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite import _kernels, attitude
-from magcal_lite._validation import as_covariance, as_float_array
+from magcal_lite import _kernels, attitude, kalman
+from magcal_lite import constants as C
+from magcal_lite.consistency import quadratic_form
+from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar
 
 
 __all__ = [
@@ -45,6 +47,7 @@ __all__ = [
     "filterpy_run",
     "thesis_filter",
     "BiasEKFModel",
+    "bias_filter",
 ]
 
 Function = Callable[[NDArray[np.float64]], ArrayLike]
@@ -89,14 +92,83 @@ def _model_functions(f: object, F_jacobian: object, h: object, H_jacobian: objec
                  ((f, "f"), (F_jacobian, "F_jacobian"), (h, "h"), (H_jacobian, "H_jacobian")))
 
 
-def _result(value: ArrayLike, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
+def _result(value: ArrayLike, name: str, shapes: tuple[tuple[int, ...], ...]) -> NDArray[np.float64]:
     arr = as_float_array(value, f"{name}(x)")
-    if arr.shape != shape:
-        raise ValueError(f"{name}(x) must return shape {shape}; got shape {arr.shape}")
+    if arr.shape not in shapes:
+        raise ValueError(f"{name}(x) must return shape {' or '.join(map(str, shapes))}; got shape {arr.shape}")
     return arr
 
 
-class ExtendedKalmanFilter:
+class _ExtendedFilter:
+    """What the single and the batched EKF share: the model, ``predict`` and ``update``, which
+    call the equations of :mod:`magcal_lite.kalman` (one Joseph-form update for every filter)."""
+
+    def _setup(self, f: object, F_jacobian: object, h: object, H_jacobian: object, Q: ArrayLike, R: ArrayLike,
+               x: NDArray[np.float64], P0: ArrayLike, roll_index: int | None, n_trials: int | None) -> None:
+        self.f, self.F_jacobian, self.h, self.H_jacobian = _model_functions(f, F_jacobian, h, H_jacobian)
+        n = x.shape[-1]
+        self.Q = as_covariance(Q, "Q", n, definite=False)
+        self.R = as_covariance(R, "R", definite=True)
+        self.x = x.copy()
+        self.P = np.array(np.broadcast_to(kalman.initial_covariance(P0, n, n_trials), x.shape + (n,)))
+        self.roll_index = _roll_index(roll_index, n)
+        self.y: NDArray[np.float64] | None = None
+        self.S: NDArray[np.float64] | None = None
+        self.K: NDArray[np.float64] | None = None
+        self.nis: NDArray[np.float64] | None = None
+
+    @property
+    def dim_x(self) -> int:
+        """The number of states n."""
+        return self.x.shape[-1]
+
+    @property
+    def dim_z(self) -> int:
+        """The number of measurements m."""
+        return self.R.shape[0]
+
+    def _jacobian(self, fn: Function, name: str, rows: int) -> NDArray[np.float64]:
+        """``fn(x)``, checked: (rows, n), or one per trial (N, rows, n) for a batch."""
+        shape = (rows, self.dim_x)
+        return _result(fn(self.x), name, (shape, self.x.shape[:-1] + shape))
+
+    def predict(self) -> None:
+        """Time update, eqs. 4.30-4.31: x = f(x), P = F P F^T + Q with F at the old x."""
+        F = self._jacobian(self.F_jacobian, "F_jacobian", self.dim_x)
+        fx = _result(self.f(self.x), "f", (self.x.shape,))
+        self.x, self.P = kalman._predict(self.x, self.P, F, self.Q, fx=fx)
+
+    def update(self, z: ArrayLike, h: Function | None = None, H_jacobian: Function | None = None) -> bool:
+        """Measurement update, eqs. 4.32-4.34 in Joseph form; returns whether it was applied.
+
+        Parameters
+        ----------
+        z : array_like, shape (m,), or (N, m) for a batch
+            The measurement. A row holding NaN (a telemetry gap) is skipped: x and P keep their
+            predicted values, ``y`` and ``nis`` are NaN and ``K`` zero.
+        h, H_jacobian : callable, optional
+            Use these instead of the constructor's for this update (a time-varying measurement).
+
+        Returns
+        -------
+        bool
+            Whether the measurement was applied (in a batch: to at least one trial), as
+            :meth:`magcal_lite.kalman.KalmanFilter.update` and the UKF's ``update`` return.
+        After the update ``y``, ``S``, ``K`` and ``nis`` hold the innovation z - h(x-), its
+        covariance, the gain and the NIS y^T S^-1 y.
+        """
+        m = self.dim_z
+        lead = self.x.shape[:-1]
+        z = as_float_array(z, "z", allow_nan=True)
+        if z.shape != lead + (m,):
+            raise ValueError(f"z must have shape {lead + (m,)}; got shape {z.shape}")
+        hx = _result((h or self.h)(self.x), "h", (lead + (m,),))
+        H = self._jacobian(H_jacobian or self.H_jacobian, "H_jacobian", m)
+        self.x, self.P, self.y, self.S, self.K, self.nis = kalman._update(self.x, self.P, z, H, self.R, hx=hx)
+        return bool(not np.isnan(z).any(axis=-1).all())
+
+
+class ExtendedKalmanFilter(_ExtendedFilter):
     """The extended Kalman filter of eqs. 4.30-4.34, one state vector, Joseph-form update.
 
     Parameters
@@ -116,7 +188,8 @@ class ExtendedKalmanFilter:
     x0 : array_like, shape (n,)
         Initial estimate.
     P0 : array_like, shape (n, n)
-        Initial covariance, symmetric positive semi-definite.
+        Initial covariance, symmetric positive definite (the rule of every filter here,
+        :func:`magcal_lite.kalman.initial_covariance`).
     roll_index : int, optional
         Index of an Euler roll angle in the state (rad), for counting in :func:`run_filter` the
         steps at which its estimate crosses +/-90 deg, the singularity of eq. 5.1 (default None:
@@ -131,83 +204,27 @@ class ExtendedKalmanFilter:
         The current estimate and its covariance.
     f, F_jacobian, h, H_jacobian : callable
         The model functions given to the constructor.
-    y, S, K : numpy.ndarray or None
-        Innovation, its covariance and the gain of the last update (None before the first).
+    y, S, K, nis : numpy.ndarray or None
+        Innovation, its covariance, the gain and the NIS of the last update (None before the
+        first): the attributes of :class:`magcal_lite.kalman.KalmanFilter`.
     """
 
     def __init__(self, f: Function, F_jacobian: Function, h: Function, H_jacobian: Function,
                  Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike, *, roll_index: int | None = None) -> None:
-        self.f, self.F_jacobian, self.h, self.H_jacobian = _model_functions(f, F_jacobian, h, H_jacobian)
         x = as_float_array(x0, "x0")
         if x.ndim != 1 or x.size == 0:
             raise ValueError(f"x0 must be a state vector of shape (n,); got shape {x.shape}")
-        n = x.size
-        self.Q = as_covariance(Q, "Q", n, definite=False)
-        self.R = as_covariance(R, "R", definite=True)
-        self.x = x.copy()
-        self.P = as_covariance(P0, "P0", n, definite=False).copy()
-        self.roll_index = _roll_index(roll_index, n)
-        self.y: NDArray[np.float64] | None = None
-        self.S: NDArray[np.float64] | None = None
-        self.K: NDArray[np.float64] | None = None
-
-    @property
-    def dim_x(self) -> int:
-        """The number of states n."""
-        return self.x.size
-
-    @property
-    def dim_z(self) -> int:
-        """The number of measurements m."""
-        return self.R.shape[0]
-
-    def predict(self) -> None:
-        """Time update, eqs. 4.30-4.31: x = f(x), P = F P F^T + Q with F at the old x."""
-        n = self.dim_x
-        F = _result(self.F_jacobian(self.x), "F_jacobian", (n, n))
-        x = _result(self.f(self.x), "f", (n,))
-        P = F @ self.P @ F.T + self.Q
-        self.P = 0.5 * (P + P.T)
-        self.x = x
-
-    def update(self, z: ArrayLike, h: Function | None = None, H_jacobian: Function | None = None) -> None:
-        """Measurement update, eqs. 4.32-4.34 in Joseph form.
-
-        Parameters
-        ----------
-        z : array_like, shape (m,)
-            The measurement. If it holds NaN (a telemetry gap) the update is skipped: x and P
-            keep their predicted values, ``y`` is NaN and ``K`` zero.
-        h, H_jacobian : callable, optional
-            Use these instead of the constructor's for this update (a time-varying measurement).
-        """
-        n, m = self.dim_x, self.dim_z
-        z = as_float_array(z, "z", allow_nan=True)
-        if z.shape != (m,):
-            raise ValueError(f"z must have shape ({m},); got shape {z.shape}")
-        hx = _result((h or self.h)(self.x), "h", (m,))
-        H = _result((H_jacobian or self.H_jacobian)(self.x), "H_jacobian", (m, n))
-        PHt = self.P @ H.T
-        S = H @ PHt + self.R
-        if np.isnan(z).any():                             # a gap: no update
-            self.y, self.S, self.K = np.full(m, np.nan), S, np.zeros((n, m))
-            return
-        y = z - hx
-        K = np.linalg.solve(S, PHt.T).T
-        I_KH = np.eye(n) - K @ H
-        P = I_KH @ self.P @ I_KH.T + K @ self.R @ K.T
-        self.x = self.x + K @ y
-        self.P = 0.5 * (P + P.T)
-        self.y, self.S, self.K = y, S, K
+        self._setup(f, F_jacobian, h, H_jacobian, Q, R, x, P0, roll_index, None)
 
 
-class BatchExtendedKalmanFilter:
+class BatchExtendedKalmanFilter(_ExtendedFilter):
     """Many independent extended Kalman filters stepped together, for Monte Carlo.
 
-    The same equations as :class:`ExtendedKalmanFilter`, vectorised over a leading axis of
-    ``N`` trials. The four functions take states of shape (N, n): ``f`` -> (N, n),
+    The same equations and methods as :class:`ExtendedKalmanFilter`, vectorised over a leading
+    axis of ``N`` trials. The four functions take states of shape (N, n): ``f`` -> (N, n),
     ``F_jacobian`` -> (N, n, n) or a common (n, n), ``h`` -> (N, m), ``H_jacobian`` -> (N, m, n)
-    or a common (m, n). Q and R are common to all trials.
+    or a common (m, n). Q and R are common to all trials; ``y`` (N, m), ``S`` (N, m, m),
+    ``K`` (N, n, m) and ``nis`` (N,) are those of each trial's last update.
 
     Parameters
     ----------
@@ -217,157 +234,26 @@ class BatchExtendedKalmanFilter:
     x0 : array_like, shape (N, n)
         Initial estimates, one row per trial.
     P0 : array_like, shape (n, n) or (N, n, n)
-        Initial covariance (common, or one per trial).
+        Initial covariance (common, or one per trial), positive definite.
     roll_index : int, optional
         As for :class:`ExtendedKalmanFilter`.
     """
 
     def __init__(self, f: Function, F_jacobian: Function, h: Function, H_jacobian: Function,
                  Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike, *, roll_index: int | None = None) -> None:
-        self.f, self.F_jacobian, self.h, self.H_jacobian = _model_functions(f, F_jacobian, h, H_jacobian)
         x = as_float_array(x0, "x0")
         if x.ndim != 2 or x.shape[1] == 0:
             raise ValueError(f"x0 must have shape (N, n), one state per trial; got shape {x.shape}")
-        N, n = x.shape
-        self.Q = as_covariance(Q, "Q", n, definite=False)
-        self.R = as_covariance(R, "R", definite=True)
-        P0 = as_float_array(P0, "P0")
-        if P0.shape == (n, n):
-            P0 = np.broadcast_to(as_covariance(P0, "P0", n, definite=False), (N, n, n))
-        elif P0.shape != (N, n, n):
-            raise ValueError(f"P0 must have shape ({n}, {n}) or ({N}, {n}, {n}); got shape {P0.shape}")
-        self.x = x.copy()
-        self.P = np.array(P0)
-        self.roll_index = _roll_index(roll_index, n)
-        self.y: NDArray[np.float64] | None = None
-        self.S: NDArray[np.float64] | None = None
-        self.nis: NDArray[np.float64] | None = None
+        self._setup(f, F_jacobian, h, H_jacobian, Q, R, x, P0, roll_index, x.shape[0])
 
     @property
     def n_trials(self) -> int:
         """The number of trials N."""
         return self.x.shape[0]
 
-    def _jac(self, fn: Function, name: str, rows: int) -> NDArray[np.float64]:
-        N, n = self.x.shape
-        arr = as_float_array(fn(self.x), f"{name}(x)")
-        if arr.shape not in ((rows, n), (N, rows, n)):
-            raise ValueError(f"{name}(x) must return shape ({rows}, {n}) or ({N}, {rows}, {n}); got {arr.shape}")
-        return arr
 
-    def predict(self) -> None:
-        """Time update of every trial (eqs. 4.30-4.31)."""
-        n = self.x.shape[1]
-        F = self._jac(self.F_jacobian, "F_jacobian", n)
-        x = _result(self.f(self.x), "f", self.x.shape)
-        P = (F @ self.P) @ _transpose(F)
-        P += self.Q
-        self.P = _symmetrise(P)
-        self.x = x
-
-    def update(self, z: ArrayLike, h: Function | None = None, H_jacobian: Function | None = None) -> None:
-        """Measurement update of every trial (eqs. 4.32-4.34, Joseph form); ``z`` has shape (N, m).
-
-        After the update, ``y`` (N, m) holds the innovations, ``S`` (N, m, m) their covariances
-        and ``nis`` (N,) the normalised innovations squared y^T S^-1 y. A trial whose row of
-        ``z`` holds NaN (a telemetry gap) is not updated; its ``y`` and ``nis`` are NaN.
-        """
-        N, n = self.x.shape
-        m = self.R.shape[0]
-        z = as_float_array(z, "z", allow_nan=True)
-        if z.shape != (N, m):
-            raise ValueError(f"z must have shape ({N}, {m}); got shape {z.shape}")
-        hx = _result((h or self.h)(self.x), "h", (N, m))
-        H = self._jac(H_jacobian or self.H_jacobian, "H_jacobian", m)
-        skip = np.isnan(z).any(axis=1)
-        gaps = bool(skip.any())
-        y = (np.where(skip[:, None], 0.0, z) if gaps else z) - hx
-        HP = H @ self.P                                   # (N, m, n); P H^T is its transpose
-        S = HP @ _transpose(H)
-        S += self.R
-        # One solve gives both S^-1 H P (the transposed gain) and S^-1 y (for the NIS).
-        sol = _solve_spd_stacked(S, np.concatenate([HP, y[:, :, None]], axis=2))
-        K = _transpose(sol[:, :, :n])                     # P H^T S^-1, (N, n, m)
-        if gaps:
-            K = np.where(skip[:, None, None], 0.0, K)     # no gain: x and P stay predicted
-        I_KH = np.eye(n) - K @ H
-        P = (I_KH @ self.P) @ _transpose(I_KH)
-        P += (K @ self.R) @ _transpose(K)
-        self.x = self.x + (K @ y[:, :, None])[:, :, 0]
-        self.P = _symmetrise(P)
-        nis = np.einsum("ni,ni->n", y, sol[:, :, n])
-        if gaps:
-            y = np.where(skip[:, None], np.nan, y)
-            nis = np.where(skip, np.nan, nis)
-        self.y, self.S, self.nis = y, S, nis
-
-
-def _solve_spd_stacked(S: NDArray[np.float64], B: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Solve S X = B for a stack of small symmetric positive definite S, shape (N, m, m).
-
-    Gauss-Jordan elimination vectorised over the stack, with the stack index last so that each
-    step is one contiguous NumPy operation; no pivoting is needed, since every pivot of an SPD
-    matrix is positive. For the 6x6 systems of the attitude filter it is about twice as fast as
-    ``numpy.linalg.solve`` on the same stack, to the same accuracy (tested).
-    """
-    m = S.shape[1]
-    A = np.ascontiguousarray(np.concatenate([S, B], axis=2).transpose(1, 2, 0))   # (m, m + k, N)
-    for i in range(m):
-        A[i] /= A[i, i]
-        factors = A[:, i].copy()
-        factors[i] = 0.0
-        A -= factors[:, None, :] * A[i][None]
-    return A[:, m:].transpose(2, 0, 1)
-
-
-def _transpose(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The transpose of the last two axes, contiguous (stacked matmul is faster on it)."""
-    return np.ascontiguousarray(np.swapaxes(a, -1, -2)) if a.ndim == 3 else a.T
-
-
-def _symmetrise(P: NDArray[np.float64]) -> NDArray[np.float64]:
-    P += np.swapaxes(P, -1, -2)
-    P *= 0.5
-    return P
-
-
-@dataclass(frozen=True)
-class FilterHistory:
-    """What a filter did over a run.
-
-    Attributes
-    ----------
-    x : numpy.ndarray, shape (..., n_steps + 1, n)
-        Estimates; row 0 is x0.
-    P_diag : numpy.ndarray, shape (..., n_steps + 1, n)
-        Diagonal of P (the variances), in the squared units of the states.
-    y : numpy.ndarray, shape (..., n_steps, m)
-        Innovations z_k - h(x_k^-), k = 1 ... n_steps.
-    nis : numpy.ndarray, shape (..., n_steps)
-        Normalised innovation squared y^T S^-1 y (chi-square with m degrees of freedom if the
-        filter is consistent).
-    nees : numpy.ndarray or None, shape (..., n_steps + 1)
-        Normalised estimation error squared e^T P^-1 e, e = truth - x (chi-square with n degrees
-        of freedom if consistent); None when no truth was given.
-    roll_crossings : numpy.ndarray of int or None, shape (...)
-        How many times the roll estimate crossed phi = +/-90 deg (cos phi changed sign between
-        steps), the singularity of eq. 5.1, beyond which its kinematics are meaningless; None
-        when the filter has no ``roll_index``.
-
-    Steps whose measurement held NaN were not updated; their ``y`` and ``nis`` are NaN.
-    """
-
-    x: NDArray[np.float64]
-    P_diag: NDArray[np.float64]
-    y: NDArray[np.float64]
-    nis: NDArray[np.float64]
-    nees: NDArray[np.float64] | None
-    roll_crossings: NDArray[np.int64] | None = None
-
-
-def _quadratic(e: NDArray[np.float64], M: NDArray[np.float64]) -> NDArray[np.float64]:
-    """e^T M^-1 e over any leading axes."""
-    return np.einsum("...i,...i->...", e, np.linalg.solve(M, e[..., None])[..., 0])
+#: The history of a run: :class:`magcal_lite.kalman.FilterRun`, the one history type of the filters.
+FilterHistory = kalman.FilterRun
 
 
 def check_run_inputs(measurements: ArrayLike, truth: ArrayLike | None, measurement_model: object,
@@ -437,21 +323,21 @@ def run_filter(
         xs[..., k, :] = kf.x
         pd[..., k, :] = kf.P[..., diag, diag]
         if nees is not None:
-            nees[..., k] = _quadratic(truth[..., k, :] - kf.x, kf.P)
+            nees[..., k] = quadratic_form(truth[..., k, :] - kf.x, kf.P)
 
     record(0)
     for k in range(1, n_steps + 1):
         kf.predict()
         h, H = measurement_model(k) if measurement_model is not None else (None, None)
         kf.update(z[..., k - 1, :], h, H)
-        ys[..., k - 1, :] = kf.y
-        nis[..., k - 1] = kf.nis if batch else _quadratic(kf.y, kf.S)
+        ys[..., k - 1, :], nis[..., k - 1] = kf.y, kf.nis
         record(k)
     crossings = None
     if kf.roll_index is not None:
         side = np.cos(xs[..., kf.roll_index]) > 0
         crossings = np.count_nonzero(side[..., 1:] != side[..., :-1], axis=-1)
-    return FilterHistory(x=xs, P_diag=pd, y=ys, nis=nis, nees=nees, roll_crossings=crossings)
+    return FilterHistory(x=xs, P_diag=pd, y=ys, nis=nis, updated=~np.isnan(z).any(axis=-1), nees=nees,
+                         roll_crossings=crossings)
 
 
 def thesis_filter(
@@ -459,11 +345,15 @@ def thesis_filter(
     measured_states: Sequence[int] = (0, 1, 2, 3, 4, 5),
     sigma_unit: str = "deg",
     n_trials: int | None = None,
+    *,
+    q_scale: float = C.EKF_Q_SCALE,
+    p0_scale: float = C.EKF_P0_SCALE,
 ) -> ExtendedKalmanFilter | BatchExtendedKalmanFilter:
     """The thesis's EKF of section 5.2.2 on eq. 5.1: EKF1 (all six states measured) or EKF2.
 
     H selects ``measured_states`` (EKF1: all six, H = I6; EKF2: the rates, (3, 4, 5));
-    P0 = 10 I6, Q = 0.001 I6, R = diag(sigma^2) of the measured states with the thesis's
+    P0 = 10 I6, Q = 0.001 I6 (``p0_scale``, ``q_scale``: the named defaults of
+    :mod:`magcal_lite.constants`), R = diag(sigma^2) of the measured states with the thesis's
     sigmas read in ``sigma_unit``; x0 = the initial state of ``params``. The thesis gives no
     units for P0 and Q; in the state's units they are 10 rad^2 and 0.001 rad^2 per step for the
     angles, 10 (rad/s)^2 and 0.001 (rad/s)^2 per step for the rates. R is in rad^2 and (rad/s)^2,
@@ -480,16 +370,16 @@ def thesis_filter(
         :func:`magcal_lite.attitude.thesis_measurement_std`.
     n_trials : int, optional
         Return a :class:`BatchExtendedKalmanFilter` of this many trials instead of one filter.
+    q_scale, p0_scale : float
+        Q = q_scale I6 and P0 = p0_scale I6 (default the thesis's 0.001 and 10).
     """
-    from magcal_lite import constants as C
-
     p = attitude.AttitudeParams() if params is None else params
     if not isinstance(p, attitude.AttitudeParams):
         raise TypeError(f"params must be an AttitudeParams; got {type(p).__name__}")
     idx = list(_state_indices(measured_states, "measured_states", allow_empty=False))
     H = np.eye(6)[idx]
     R = np.diag(attitude.thesis_measurement_std(sigma_unit)[idx] ** 2)
-    Q, P0, x0 = C.EKF_Q_SCALE * np.eye(6), C.EKF_P0_SCALE * np.eye(6), np.array(p.initial_state)
+    Q, P0, x0 = q_scale * np.eye(6), p0_scale * np.eye(6), np.array(p.initial_state)
 
     def f(x: NDArray[np.float64]) -> NDArray[np.float64]:
         return attitude.step(x, p)
@@ -667,3 +557,49 @@ def _nine(x: ArrayLike) -> NDArray[np.float64]:
     if arr.ndim == 0 or arr.shape[-1] != 9:
         raise ValueError(f"x must have shape (..., 9): six attitude states and three biases; got {arr.shape}")
     return arr
+
+
+def bias_filter(model: BiasEKFModel, magnetometer_std: float, n_trials: int, *, sigma_unit: str = "deg",
+                p0_diag: ArrayLike | None = None, q_state: ArrayLike = C.EKF_Q_SCALE,
+                q_bias: float = 0.0) -> BatchExtendedKalmanFilter:
+    """The nine-state EKF on ``model`` (attitude, rates and magnetometer bias) for ``n_trials`` trials.
+
+    The one construction of this filter; run it with
+    ``run_filter(kf, z, truth, measurement_model=model.measurement_model)``, ``z`` holding the
+    measured states and the magnetometer, (N, n_steps, dim_z).
+
+    Parameters
+    ----------
+    model : BiasEKFModel
+    magnetometer_std : float
+        Magnetometer noise per axis, in the unit of the model's reference field (G in the book).
+    n_trials : int
+    sigma_unit : {"deg", "rad"}
+        How R reads the thesis's sigmas of the measured states
+        (:func:`magcal_lite.attitude.thesis_measurement_std`).
+    p0_diag : array_like, shape (9,), optional
+        The variances of P0 (default :data:`magcal_lite.constants.BIAS_EKF_P0_DIAG`: the thesis's
+        10 on the six attitude states and (0.05 G)^2 on the bias).
+    q_state : float or array_like, shape (6,)
+        Q on the six attitude states, rad^2 and (rad/s)^2 per step (default the thesis's 0.001).
+    q_bias : float
+        Q on the bias, per step (default 0: a constant bias).
+
+    x0 is the model's initial state with no bias; the filter counts roll crossings (roll_index 0).
+    """
+    if not isinstance(model, BiasEKFModel):
+        raise TypeError(f"model must be a BiasEKFModel; got {type(model).__name__}")
+    idx = list(model.measured_states)
+    s = as_scalar(magnetometer_std, "magnetometer_std", positive=True)
+    p0 = np.array(C.BIAS_EKF_P0_DIAG if p0_diag is None else as_float_array(p0_diag, "p0_diag"), dtype=float)
+    if p0.shape != (9,) or np.any(p0 <= 0):
+        raise ValueError(f"p0_diag must hold nine positive variances; got {p0}")
+    qs = as_float_array(q_state, "q_state")
+    qb = as_scalar(q_bias, "q_bias")
+    if qs.shape not in ((), (6,)) or np.any(qs < 0) or qb < 0:
+        raise ValueError(f"q_state (one value or six) and q_bias must be variances >= 0 per step; got {qs} and {qb}")
+    Q = np.diag(np.concatenate([np.broadcast_to(qs, 6), [qb] * 3]))
+    R = np.diag(list(attitude.thesis_measurement_std(sigma_unit)[idx] ** 2) + [s**2] * 3)
+    x0 = np.tile(list(model.params.initial_state) + [0.0] * 3, (as_count(n_trials, "n_trials"), 1))
+    return BatchExtendedKalmanFilter(model.f, model.F_jacobian, lambda x: model.h(x, 0),
+                                     lambda x: model.H_jacobian(x, 0), Q, R, x0, np.diag(p0), roll_index=0)

@@ -387,21 +387,11 @@ def magnetometer_filter(data: comparison.EstimationData, *, measured_states: Seq
     """
     if not isinstance(data, comparison.EstimationData):
         raise TypeError(f"data must be EstimationData; got {type(data).__name__}")
-    idx = list(measured_states)
-    model = ekf.BiasEKFModel(data.setup.params, data.reference_field_G, measured_states=tuple(idx))
-    s = data.setup.magnetometer_std_G
-    p0 = np.array([0.1**2] * 3 + [1e-3**2] * 3 + [0.05**2] * 3) if p0_diag is None else as_float_array(p0_diag, "p0_diag")
-    if p0.shape != (9,) or np.any(p0 <= 0):
-        raise ValueError(f"p0_diag must hold nine positive variances; got {p0}")
-    q = as_scalar(q_state, "q_state")
-    if q < 0:
-        raise ValueError(f"q_state must be >= 0 (a variance per step); got {q}")
-    Q = np.diag([q] * 6 + [0.0] * 3)
-    R = np.diag(list(attitude.thesis_measurement_std(data.setup.sigma_unit)[idx] ** 2) + [s**2] * 3)
-    x0 = np.tile(list(data.setup.params.initial_state) + [0.0] * 3, (data.n_trials, 1))
-    kf = ekf.BatchExtendedKalmanFilter(model.f, model.F_jacobian, lambda x: model.h(x, 0),
-                                       lambda x: model.H_jacobian(x, 0), Q, R, x0, np.diag(p0))
-    z = np.concatenate([data.measured_states[:, 1:, idx], data.magnetometer_G[:, 1:]], axis=-1)
+    model = ekf.BiasEKFModel(data.setup.params, data.reference_field_G, measured_states=tuple(measured_states))
+    p0 = np.square(C.INFORMED_P0_STD) if p0_diag is None else p0_diag
+    kf = ekf.bias_filter(model, data.setup.magnetometer_std_G, data.n_trials, sigma_unit=data.setup.sigma_unit,
+                         p0_diag=p0, q_state=q_state)
+    z = np.concatenate([data.measured_states[:, 1:, list(model.measured_states)], data.magnetometer_G[:, 1:]], axis=-1)
     return ekf.run_filter(kf, z, measurement_model=model.measurement_model)
 
 

@@ -45,11 +45,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import _kernels
-from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar, as_square_matrix
+from magcal_lite._validation import as_covariance, as_float_array, as_square_matrix
+from magcal_lite.consistency import ChiSquareBounds, chi2_mean_bounds, nees, nees_bounds, nis, nis_bounds
 
 __all__ = [
+    "predict",
+    "update",
+    "Update",
     "KalmanFilter",
     "FilterRun",
+    "FilterHistory",
     "run_filter",
     "run_filter_batch",
     "kalman_gain",
@@ -122,13 +127,28 @@ def kalman_gain(P_prior: ArrayLike, H: ArrayLike, R: ArrayLike) -> NDArray[np.fl
     return _t(np.linalg.solve(S, H @ P))         # K^T = S^-1 H P (S and P symmetric)
 
 
-def joseph_update(P_prior: ArrayLike, K: ArrayLike, H: ArrayLike, R: ArrayLike) -> NDArray[np.float64]:
-    """Joseph form P = (I - K H) P- (I - K H)^T + K R K^T, eq. 4.16: valid for any gain K."""
-    P, K, H, R = (as_float_array(a, name) for a, name in [(P_prior, "P_prior"), (K, "K"), (H, "H"), (R, "R")])
+def _gain_arrays(P_prior: ArrayLike, K: ArrayLike, H: ArrayLike, *rest: ArrayLike) -> list[NDArray[np.float64]]:
+    names = ("P_prior", "K", "H", "R")
+    arrays = [as_float_array(a, name) for a, name in zip((P_prior, K, H) + rest, names)]
+    P, K, H = arrays[:3]
     if K.shape[-2:] != (P.shape[-1], H.shape[-2]):
         raise ValueError(f"K must have shape (n, m) = {(P.shape[-1], H.shape[-2])}; got {K.shape}")
+    return arrays
+
+
+def _joseph(P, K, H, R):
+    """(I - K H) P (I - K H)^T + K R K^T: the one implementation of eq. 4.16."""
     ikh = np.eye(P.shape[-1]) - K @ H
     return ikh @ P @ _t(ikh) + K @ R @ _t(K)
+
+
+def joseph_update(P_prior: ArrayLike, K: ArrayLike, H: ArrayLike, R: ArrayLike) -> NDArray[np.float64]:
+    """Joseph form P = (I - K H) P- (I - K H)^T + K R K^T, eq. 4.16: valid for any gain K.
+
+    The covariance update of every filter here (:func:`update`, :class:`KalmanFilter`, the runs,
+    ``magcal_lite.ekf``); returned as computed, not symmetrised.
+    """
+    return _joseph(*_gain_arrays(P_prior, K, H, R))
 
 
 def short_form_update(P_prior: ArrayLike, K: ArrayLike, H: ArrayLike) -> NDArray[np.float64]:
@@ -136,9 +156,7 @@ def short_form_update(P_prior: ArrayLike, K: ArrayLike, H: ArrayLike) -> NDArray
 
     Provided to show how it fails in floating point; the filters here use :func:`joseph_update`.
     """
-    P, K, H = (as_float_array(a, name) for a, name in [(P_prior, "P_prior"), (K, "K"), (H, "H")])
-    if K.shape[-2:] != (P.shape[-1], H.shape[-2]):
-        raise ValueError(f"K must have shape (n, m) = {(P.shape[-1], H.shape[-2])}; got {K.shape}")
+    P, K, H = _gain_arrays(P_prior, K, H)
     return (np.eye(P.shape[-1]) - K @ H) @ P
 
 
@@ -147,37 +165,139 @@ def _symmetrise(P):
     return 0.5 * (P + _t(P))
 
 
-def _predict(x, P, F, Q, Bu):
-    x = x @ F.T
-    if Bu is not None:
-        x = x + Bu
-    return x, _symmetrise(F @ P @ F.T + Q)
+def _solve(S: NDArray[np.float64], B: NDArray[np.float64]) -> NDArray[np.float64]:
+    """S^-1 B for a symmetric positive definite S (..., m, m).
+
+    A stack (N, m, m) is solved by Gauss-Jordan elimination vectorised over the stack, with the
+    stack index last so that each step is one contiguous NumPy operation; no pivoting is needed,
+    since every pivot of a positive definite matrix is positive. For the small systems of the
+    filters it is about twice as fast as ``numpy.linalg.solve`` on the same stack, to the same
+    accuracy (tested). Anything else goes to ``numpy.linalg.solve``.
+    """
+    if S.ndim != 3 or B.ndim != 3:
+        return np.linalg.solve(S, B)
+    m = S.shape[1]
+    A = np.ascontiguousarray(np.concatenate([S, B], axis=2).transpose(1, 2, 0))   # (m, m + k, N)
+    for i in range(m):
+        A[i] /= A[i, i]
+        factors = A[:, i].copy()
+        factors[i] = 0.0
+        A -= factors[:, None, :] * A[i][None]
+    return A[:, m:].transpose(2, 0, 1)
 
 
-def _update(x, P, z, H, R):
-    """One Joseph-form update of (…, n) states; rows of z with NaN are skipped.
+def _predict(x, P, F, Q, Bu=None, fx=None):
+    """x- = F x + B u (or ``fx``, the EKF's f(x)), P- = F P F^T + Q symmetrised; F (n, n) or (..., n, n)."""
+    if fx is None:
+        x = x @ F.T if F.ndim == 2 else (F @ x[..., None])[..., 0]
+        if Bu is not None:
+            x = x + Bu
+    else:
+        x = fx
+    return x, _symmetrise(F @ P @ _t(F) + Q)
 
+
+def _update(x, P, z, H, R, hx=None):
+    """One Joseph-form update of (..., n) states; rows of z with NaN are skipped.
+
+    ``hx`` is the predicted measurement (default H x; the EKF's h(x)). P may be one (n, n)
+    shared by a stack of states x (N, n) whose z has no gaps (the shared-covariance run).
     Returns x, P, y, S, K, nis; y and nis are NaN and K zero on skipped rows.
     """
     skip = np.isnan(z).any(axis=-1)
     gaps = bool(skip.any())
-    y = (np.where(skip[..., None], 0.0, z) if gaps else z) - x @ H.T
+    if hx is None:
+        hx = x @ H.T if H.ndim == 2 else (H @ x[..., None])[..., 0]
+    y = (np.where(skip[..., None], 0.0, z) if gaps else z) - hx
     n = P.shape[-1]
+    shared = P.ndim == 2 and x.ndim == 2
     HP = H @ P
-    S = HP @ H.T + R
+    S = HP @ _t(H) + R
     # one solve gives S^-1 H P (the transposed gain, S and P symmetric) and S^-1 y (for the NIS)
-    sol = np.linalg.solve(S, np.concatenate([HP, y[..., None]], axis=-1))
+    sol = _solve(S, np.concatenate([HP, y.T if shared else y[..., None]], axis=-1))
     K = _t(sol[..., :n])                          # K = P H^T S^-1
-    nis_value = np.einsum("...i,...i->...", y, sol[..., n])
+    nis_value = np.einsum("...i,...i->...", y, sol[:, n:].T if shared else sol[..., n])
     if gaps:
         K = np.where(skip[..., None, None], 0.0, K)
-    x_new = x + (K @ y[..., None])[..., 0]
-    ikh = np.eye(n) - K @ H
-    P_new = _symmetrise(ikh @ P @ _t(ikh) + K @ R @ _t(K))   # Joseph form, eq. 4.16
+    x_new = x + (y @ K.T if shared else (K @ y[..., None])[..., 0])
+    P_new = _symmetrise(_joseph(P, K, H, R))      # eq. 4.16
     if gaps:
         y = np.where(skip[..., None], np.nan, y)
         nis_value = np.where(skip, np.nan, nis_value)
     return x_new, P_new, y, S, K, nis_value
+
+
+@dataclass(frozen=True)
+class Update:
+    """The result of :func:`update`: the posterior ``x``, ``P``, the innovation ``y``, its
+    covariance ``S``, the gain ``K``, the NIS y^T S^-1 y, and ``applied`` (False where z held NaN)."""
+
+    x: NDArray[np.float64]
+    P: NDArray[np.float64]
+    y: NDArray[np.float64]
+    S: NDArray[np.float64]
+    K: NDArray[np.float64]
+    nis: NDArray[np.float64]
+    applied: NDArray[np.bool_]
+
+
+def _stack(x: ArrayLike, P: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    x = as_float_array(x, "x")
+    P = as_float_array(P, "P")
+    if x.ndim == 0 or P.shape[-2:] != (x.shape[-1],) * 2 or P.shape[:-2] != x.shape[:-1]:
+        raise ValueError(f"x and P must have shapes (..., n) and (..., n, n) with the same leading axes;"
+                         f" got {x.shape} and {P.shape}")
+    return x, P
+
+
+def predict(x: ArrayLike, P: ArrayLike, F: ArrayLike, Q: ArrayLike,
+            Bu: ArrayLike | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The time update x- = F x + B u (4.21), P- = F P F^T + Q (4.22), over leading axes.
+
+    The plain-function form of :meth:`KalmanFilter.predict` (as filterpy's ``kalman_filter.predict``):
+    ``x`` (..., n), ``P`` (..., n, n), ``F`` (n, n), ``Q`` (n, n), ``Bu`` (..., n) the control
+    term already multiplied by B. Returns ``(x-, P-)``, P- symmetrised.
+    """
+    x, P = _stack(x, P)
+    n = x.shape[-1]
+    F = as_square_matrix(F, "F", n)
+    Q = as_covariance(Q, "Q", n, definite=False)
+    if Bu is not None:
+        Bu = as_float_array(Bu, "Bu")
+        if Bu.shape[-1:] != (n,):
+            raise ValueError(f"Bu must have shape (..., {n}); got {Bu.shape}")
+    return _predict(x, P, F, Q, Bu)
+
+
+def update(x: ArrayLike, P: ArrayLike, z: ArrayLike, H: ArrayLike, R: ArrayLike) -> Update:
+    """The measurement update in Joseph form (4.23, 4.24, 4.16), over leading axes.
+
+    The plain-function form of :meth:`KalmanFilter.update` (as filterpy's ``kalman_filter.update``):
+    ``x`` (..., n), ``P`` (..., n, n), ``z`` (..., m), ``H`` (m, n), ``R`` (m, m). A row of ``z``
+    holding NaN is skipped (x and P kept, y and nis NaN, K zero, ``applied`` False).
+    """
+    x, P = _stack(x, P)
+    n = x.shape[-1]
+    H = _observation(H, n)
+    R = as_covariance(R, "R", H.shape[0], definite=True)
+    z = as_float_array(z, "z", allow_nan=True)
+    if z.shape != x.shape[:-1] + (H.shape[0],):
+        raise ValueError(f"z must have shape {x.shape[:-1] + (H.shape[0],)}; got {z.shape}")
+    x, P, y, S, K, nis_value = _update(x, P, z, H, R)
+    return Update(x, P, y, S, K, nis_value, ~np.isnan(z).any(axis=-1))
+
+
+def initial_covariance(P0: ArrayLike, n: int, n_trials: int | None = None) -> NDArray[np.float64]:
+    """``P0`` checked by the rule of every filter here: symmetric positive definite, shape (n, n),
+    or, for ``n_trials`` trials, (n, n) or one per trial (n_trials, n, n). Returned as given."""
+    P = as_float_array(P0, "P0")
+    if n_trials is not None and P.shape == (n_trials, n, n):
+        for k in range(n_trials):
+            as_covariance(P[k], f"P0[{k}]", n, definite=True)
+        return P
+    if n_trials is not None and P.shape != (n, n):
+        raise ValueError(f"P0 must have shape ({n}, {n}) or ({n_trials}, {n}, {n}); got shape {P.shape}")
+    return as_covariance(P, "P0", n, definite=True)
 
 
 # --- the filter object ----------------------------------------------------------------------------
@@ -208,9 +328,14 @@ class KalmanFilter:
         The current estimate and its covariance (a priori after :meth:`predict`, a posteriori
         after :meth:`update`). Both methods symmetrise P, replacing it by (P + P^T)/2, so P is
         symmetric bit for bit at all times (as in ``magcal_lite.ekf``).
-    y, S, K : numpy.ndarray
-        The last update's innovation z - H x-, its covariance H P- H^T + R, and the gain. After a
-        skipped update (z with NaN) ``y`` is NaN and ``K`` zero; ``S`` is still H P- H^T + R.
+    y, S, K, nis : numpy.ndarray or None
+        The last update's innovation z - H x-, its covariance H P- H^T + R, the gain and the
+        NIS y^T S^-1 y (None before the first update). After a skipped update (z with NaN) ``y``
+        and ``nis`` are NaN and ``K`` zero; ``S`` is still H P- H^T + R.
+
+    The methods, attributes and the return of :meth:`update` are those of
+    :class:`magcal_lite.ekf.ExtendedKalmanFilter`, and P0 is checked by the same rule
+    (:func:`initial_covariance`: positive definite).
 
     Examples
     --------
@@ -224,12 +349,12 @@ class KalmanFilter:
     def __init__(self, F: ArrayLike, H: ArrayLike, Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike,
                  B: ArrayLike | None = None) -> None:
         self._model = _model(F, H, Q, R, B)
-        n, m = self.dim_x, self.dim_z
-        self.x = _vector(x0, "x0", n)
-        self.P = as_covariance(P0, "P0", n, definite=True)
-        self.y = np.full(m, np.nan)
-        self.S = np.full((m, m), np.nan)
-        self.K = np.zeros((n, m))
+        self.x = _vector(x0, "x0", self.dim_x)
+        self.P = initial_covariance(P0, self.dim_x).copy()
+        self.y: NDArray[np.float64] | None = None
+        self.S: NDArray[np.float64] | None = None
+        self.K: NDArray[np.float64] | None = None
+        self.nis: NDArray[np.float64] | None = None
 
     @property
     def dim_x(self) -> int:
@@ -270,10 +395,10 @@ class KalmanFilter:
         """Measurement update in Joseph form (4.23, 4.24, 4.16); returns whether it was applied.
 
         A ``z`` holding any NaN (a telemetry gap) is skipped: ``x`` and ``P`` are kept, ``y``
-        becomes NaN and ``K`` zero, and the method returns False.
+        and ``nis`` become NaN and ``K`` zero, and the method returns False.
         """
         z = _vector(z, "z", self.dim_z, allow_nan=True)
-        self.x, self.P, self.y, self.S, self.K, _ = _update(self.x, self.P, z, self._model.H, self._model.R)
+        self.x, self.P, self.y, self.S, self.K, self.nis = _update(self.x, self.P, z, self._model.H, self._model.R)
         return not np.isnan(z).any()
 
 
@@ -292,34 +417,59 @@ def _control(B: NDArray[np.float64] | None, u: ArrayLike | None) -> NDArray[np.f
 
 @dataclass(frozen=True)
 class FilterRun:
-    """A filter run over a measurement sequence (one trial, or ``(trials, ...)`` when batched).
+    """What a filter did over a measurement sequence (one trial, or ``(trials, ...)`` batched).
+
+    The one history type of the course's filters: :func:`run_filter` and :func:`run_filter_batch`
+    fill the first eight fields, ``magcal_lite.ekf.run_filter`` and ``magcal_lite.ukf.run_filter``
+    (which advance a filter object and also record its start) fill ``x``, ``P_diag``, ``y``,
+    ``nis``, ``updated``, ``nees`` and ``roll_crossings``; a field a run does not record is None.
+    ``magcal_lite.ekf.FilterHistory`` is this class.
 
     Attributes
     ----------
-    x : numpy.ndarray, shape ([trials,] steps, n)
-        A posteriori estimates, one per measurement.
-    P : numpy.ndarray, shape ([trials,] steps, n, n)
+    x : numpy.ndarray, shape ([trials,] steps, n) or ([trials,] steps + 1, n)
+        The a posteriori estimates, one per measurement; the object runs put the initial
+        estimate x0 first (steps + 1 rows).
+    P : numpy.ndarray, shape ([trials,] steps, n, n), or None
         Their covariances.
-    x_prior, P_prior : numpy.ndarray
-        The a priori (predicted) estimates and covariances, same shapes.
+    x_prior, P_prior : numpy.ndarray or None
+        The a priori (predicted) estimates and covariances, shapes of ``x`` and ``P``.
     y : numpy.ndarray, shape ([trials,] steps, m)
-        Innovations z - H x-; NaN where the update was skipped.
-    S : numpy.ndarray, shape ([trials,] steps, m, m)
+        Innovations z - h(x-); NaN where the update was skipped.
+    S : numpy.ndarray, shape ([trials,] steps, m, m), or None
         Innovation covariances.
     nis : numpy.ndarray, shape ([trials,] steps)
         Normalised innovation squared y^T S^-1 y; NaN where the update was skipped.
     updated : numpy.ndarray of bool, shape ([trials,] steps)
         False where the measurement held NaN and the update was skipped.
+    P_diag : numpy.ndarray, shape of ``x``
+        The variances (diagonal of P), in the squared units of the states (from ``P`` when not given).
+    nees : numpy.ndarray, shape ([trials,] steps + 1), or None
+        Normalised estimation error squared against the truth given to the run, from x0 on.
+    roll_crossings : numpy.ndarray of int, shape ([trials,]), or None
+        For a filter with a ``roll_index``: how many times its roll estimate crossed +/-90 deg
+        (cos phi changed sign between steps), the singularity of eq. 5.1.
     """
 
     x: NDArray[np.float64]
-    P: NDArray[np.float64]
-    x_prior: NDArray[np.float64]
-    P_prior: NDArray[np.float64]
-    y: NDArray[np.float64]
-    S: NDArray[np.float64]
-    nis: NDArray[np.float64]
-    updated: NDArray[np.bool_]
+    P: NDArray[np.float64] | None = None
+    x_prior: NDArray[np.float64] | None = None
+    P_prior: NDArray[np.float64] | None = None
+    y: NDArray[np.float64] | None = None
+    S: NDArray[np.float64] | None = None
+    nis: NDArray[np.float64] | None = None
+    updated: NDArray[np.bool_] | None = None
+    P_diag: NDArray[np.float64] | None = None
+    nees: NDArray[np.float64] | None = None
+    roll_crossings: NDArray[np.int64] | None = None
+
+    def __post_init__(self) -> None:
+        if self.P_diag is None and self.P is not None:
+            object.__setattr__(self, "P_diag", np.diagonal(self.P, axis1=-2, axis2=-1))
+
+
+#: The name the EKF chapter uses for :class:`FilterRun`.
+FilterHistory = FilterRun
 
 
 def run_filter_batch(F: ArrayLike, H: ArrayLike, Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike,
@@ -372,14 +522,7 @@ def run_filter_batch(F: ArrayLike, H: ArrayLike, Q: ArrayLike, R: ArrayLike, x0:
     x = as_float_array(x0, "x0")
     if x.shape not in {(n,), (trials, n)}:
         raise ValueError(f"x0 must have shape ({n},) or ({trials}, {n}); got {x.shape}")
-    P = as_float_array(P0, "P0")
-    if P.shape == (n, n):
-        as_covariance(P, "P0", n, definite=True)
-    elif P.shape == (trials, n, n):
-        for k in range(trials):
-            as_covariance(P[k], f"P0[{k}]", n, definite=True)
-    else:
-        raise ValueError(f"P0 must have shape ({n}, {n}) or ({trials}, {n}, {n}); got {P.shape}")
+    P = initial_covariance(P0, n, trials)
     Bu = None
     if us is not None:
         if model.B is None:
@@ -413,9 +556,8 @@ def _run_shared_covariance(model: _Model, x: NDArray[np.float64], P0: NDArray[np
     """All trials share P0 and their gaps: P, S and K do not depend on the data, so they are
     computed once per step and only the states are propagated per trial. The covariance arrays
     of the result are read-only broadcast views of shape (trials, steps, ...)."""
-    F, H, Q, R = model.F, model.H, model.Q, model.R
     trials, steps, m = z.shape
-    n = F.shape[0]
+    n = model.F.shape[0]
     # time-major buffers: each step writes one contiguous block
     xs, xps, ys = np.empty((steps, trials, n)), np.empty((steps, trials, n)), np.full((steps, trials, m), np.nan)
     Ps, Pps, Ss = np.empty((steps, n, n)), np.empty((steps, n, n)), np.empty((steps, m, m))
@@ -423,24 +565,14 @@ def _run_shared_covariance(model: _Model, x: NDArray[np.float64], P0: NDArray[np
     zt = np.swapaxes(z, 0, 1)
     Bt = None if Bu is None else np.swapaxes(Bu, 0, 1)
     P = P0
-    eye = np.eye(n)
     for k in range(steps):
-        x = x @ F.T if Bt is None else x @ F.T + Bt[k]
-        P = _symmetrise(F @ P @ F.T + Q)
+        x, P = _predict(x, P, model.F, model.Q, None if Bt is None else Bt[k])
         xps[k], Pps[k] = x, P
-        HP = H @ P
-        S = HP @ H.T + R
-        if not skip[k]:
-            y = zt[k] - x @ H.T
-            # one solve gives S^-1 H P (the transposed gain) and S^-1 y^T for every trial (the NIS)
-            sol = np.linalg.solve(S, np.concatenate([HP, y.T], axis=1))
-            K = sol[:, :n].T
-            x = x + y @ K.T
-            ikh = eye - K @ H
-            P = _symmetrise(ikh @ P @ ikh.T + K @ R @ K.T)
-            ys[k] = y
-            nis_values[k] = np.einsum("ti,it->t", y, sol[:, n:])
-        xs[k], Ps[k], Ss[k] = x, P, S
+        if skip[k]:
+            Ss[k] = model.H @ P @ model.H.T + model.R
+        else:                                     # one P, S and K for every trial
+            x, P, ys[k], Ss[k], _, nis_values[k] = _update(x, P, zt[k], model.H, model.R)
+        xs[k], Ps[k] = x, P
     xs, xps, ys, nis_values = (np.swapaxes(a, 0, 1) for a in (xs, xps, ys, nis_values))
 
     def shared(a: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -473,117 +605,4 @@ def run_filter(F: ArrayLike, H: ArrayLike, Q: ArrayLike, R: ArrayLike, x0: Array
         if us.ndim != 2:
             raise ValueError(f"us must have shape (steps, l); got {us.shape}")
     run = run_filter_batch(F, H, Q, R, x0, P0, z[None], us, B, backend=backend)
-    return FilterRun(**{name: getattr(run, name)[0] for name in run.__dataclass_fields__})
-
-
-# --- consistency: NEES and NIS --------------------------------------------------------------------
-
-def _quadratic(e: NDArray[np.float64], C: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.einsum("...i,...i->...", e, np.linalg.solve(C, e[..., None])[..., 0])
-
-
-def nees(x_true: ArrayLike, x_est: ArrayLike, P: ArrayLike) -> NDArray[np.float64]:
-    """Normalised estimation error squared (x - x_hat)^T P^-1 (x - x_hat), over leading dimensions.
-
-    For a consistent filter it is chi-square distributed with n degrees of freedom (mean n).
-
-    Parameters
-    ----------
-    x_true, x_est : array_like, shape (..., n)
-        True states and estimates (they broadcast).
-    P : array_like, shape (..., n, n)
-        The estimates' covariances.
-    """
-    xt = as_float_array(x_true, "x_true")
-    xe = as_float_array(x_est, "x_est")
-    C = as_float_array(P, "P")
-    if xt.ndim == 0 or xe.ndim == 0 or xt.shape[-1] != xe.shape[-1]:
-        raise ValueError(f"x_true {xt.shape} and x_est {xe.shape} must both have shape (..., n)")
-    n = xe.shape[-1]
-    if C.ndim < 2 or C.shape[-2:] != (n, n):
-        raise ValueError(f"P must have shape (..., {n}, {n}); got {C.shape}")
-    try:
-        e = np.broadcast_to(xt - xe, np.broadcast_shapes((xt - xe).shape, C.shape[:-1]))
-    except ValueError:
-        raise ValueError(f"x_true {xt.shape}, x_est {xe.shape} and P {C.shape} do not broadcast") from None
-    return _quadratic(e, np.broadcast_to(C, e.shape + (n,)))
-
-
-def nis(y: ArrayLike, S: ArrayLike, *, allow_nan: bool = False) -> NDArray[np.float64]:
-    """Normalised innovation squared y^T S^-1 y, over leading dimensions.
-
-    Chi-square with m degrees of freedom (mean m) when the filter's model is right. With
-    ``allow_nan``, a NaN innovation (a skipped update) gives NaN; otherwise NaN is an error.
-    """
-    yy = as_float_array(y, "y", allow_nan=allow_nan)
-    SS = as_float_array(S, "S", allow_nan=allow_nan)
-    if yy.ndim == 0:
-        raise ValueError(f"y must have shape (..., m); got {yy.shape}")
-    m = yy.shape[-1]
-    if SS.ndim < 2 or SS.shape[-2:] != (m, m):
-        raise ValueError(f"S must have shape (..., {m}, {m}); got {SS.shape}")
-    try:
-        shape = np.broadcast_shapes(yy.shape, SS.shape[:-1])
-    except ValueError:
-        raise ValueError(f"y {yy.shape} and S {SS.shape} do not broadcast") from None
-    yy = np.broadcast_to(yy, shape)
-    SS = np.broadcast_to(SS, shape + (m,))
-    bad = np.isnan(yy).any(axis=-1) | np.isnan(SS).any(axis=(-1, -2))
-    safe_S = np.where(bad[..., None, None], np.eye(m), SS)
-    out = _quadratic(np.where(bad[..., None], 0.0, yy), safe_S)
-    return np.where(bad, np.nan, out)
-
-
-@dataclass(frozen=True)
-class ChiSquareBounds:
-    """Two-sided bounds for the average of ``trials`` independent chi-square(dof) values.
-
-    Attributes
-    ----------
-    lower, upper : float
-        The interval that holds the average with probability ``confidence``.
-    dof : int
-        Degrees of freedom of one value (n for NEES, m for NIS).
-    trials : int
-        How many values are averaged (Monte Carlo runs, or time steps for a time average).
-    confidence : float
-        Probability of the interval, e.g. 0.95.
-    """
-
-    lower: float
-    upper: float
-    dof: int
-    trials: int
-    confidence: float
-
-    def contains(self, value: ArrayLike) -> NDArray[np.bool_]:
-        """Whether each averaged value lies inside the bounds."""
-        v = as_float_array(value, "value")
-        return (v >= self.lower) & (v <= self.upper)
-
-
-def _count(value: object, name: str) -> int:
-    return as_count(value, name)
-
-
-def chi2_mean_bounds(dof: int, trials: int = 1, confidence: float = 0.95) -> ChiSquareBounds:
-    """Bounds of the mean of ``trials`` chi-square(dof) values: chi2(trials*dof) quantiles / trials."""
-    from scipy.stats import chi2
-
-    dof = _count(dof, "dof")
-    trials = _count(trials, "trials")
-    c = as_scalar(confidence, "confidence")
-    if not 0 < c < 1:
-        raise ValueError(f"confidence must lie strictly between 0 and 1; got {c}")
-    lo, hi = chi2.ppf([(1 - c) / 2, (1 + c) / 2], dof * trials) / trials
-    return ChiSquareBounds(float(lo), float(hi), dof, trials, c)
-
-
-def nees_bounds(n_state: int, trials: int = 1, confidence: float = 0.95) -> ChiSquareBounds:
-    """Bounds of the NEES averaged over ``trials`` Monte Carlo runs, for a state of length n."""
-    return chi2_mean_bounds(_count(n_state, "n_state"), trials, confidence)
-
-
-def nis_bounds(n_meas: int, trials: int = 1, confidence: float = 0.95) -> ChiSquareBounds:
-    """Bounds of the NIS averaged over ``trials`` runs (or time steps), for measurements of length m."""
-    return chi2_mean_bounds(_count(n_meas, "n_meas"), trials, confidence)
+    return FilterRun(**{name: getattr(run, name)[0] for name in ("x", "P", "x_prior", "P_prior", "y", "S", "nis", "updated")})

@@ -39,8 +39,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite import ekf, lsq, ukf
+from magcal_lite import ekf, kalman, lsq, ukf
 from magcal_lite._validation import as_covariance, as_float_array, as_scalar, check_choice
+from magcal_lite.consistency import quadratic_form
 
 __all__ = [
     "PARAMETERS",
@@ -188,7 +189,7 @@ def _prior(parameters: str, x0: ArrayLike | None, P0: ArrayLike | None, Q: Array
     if P0 is None:
         P = np.diag([(0.1 * float(np.mean(reference_norm))) ** 2] * 3 + [0.05**2] * (p - 3))
     else:
-        P = as_covariance(P0, "P0", p, definite=True)
+        P = kalman.initial_covariance(P0, p)
     QQ = np.zeros((p, p)) if Q is None else as_covariance(Q, "Q", p, definite=False)
     return x, P, QQ
 
@@ -340,8 +341,7 @@ def calibrate_realtime(measured: ArrayLike, reference_norm: ArrayLike, noise_std
     def record(k: int) -> None:
         xs[:, k], pd[:, k] = kf.x, kf.P[:, diag, diag]
         if nees is not None:
-            e = xt - kf.x
-            nees[:, k] = np.einsum("ni,ni->n", e, np.linalg.solve(kf.P, e[..., None])[..., 0])
+            nees[:, k] = quadratic_form(xt - kf.x, kf.P)
 
     record(0)
     for k in range(n_steps):

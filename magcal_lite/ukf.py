@@ -32,8 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite import ekf
+from magcal_lite import ekf, kalman
 from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar
+from magcal_lite.consistency import quadratic_form
 
 __all__ = ["SigmaPointWeights", "merwe_weights", "sigma_points", "unscented_transform", "CovarianceError",
            "UnscentedFilterBase", "UnscentedKalmanFilter", "BatchUnscentedKalmanFilter", "run_filter", "FilterpyRun",
@@ -269,14 +270,16 @@ def _each(fn: Function, X: NDArray[np.float64], name: str, shape: tuple[int, ...
     return _shaped(np.stack(out), name, (len(out),) + shape)
 
 
-def _covariances(value: ArrayLike, name: str, n: int, lead: tuple[int, ...]) -> NDArray[np.float64]:
-    """One symmetric positive definite (n, n) matrix, or one per trial (N, n, n) for a batch."""
-    arr = as_float_array(value, name)
-    if lead and arr.shape == lead + (n, n):
+
+
+def _noise_covariance(R: ArrayLike, m: int, lead: tuple[int, ...]) -> NDArray[np.float64]:
+    """An update's R: one (m, m), or one per trial (N, m, m) for a batch, each positive definite."""
+    arr = as_float_array(R, "R")
+    if lead and arr.shape == lead + (m, m):
         for j in range(lead[0]):
-            as_covariance(arr[j], f"{name}[{j}]", n, definite=True)
+            as_covariance(arr[j], f"R[{j}]", m, definite=True)
         return arr
-    return as_covariance(arr, name, n, definite=True)
+    return as_covariance(arr, "R", m, definite=True)
 
 
 class UnscentedFilterBase:
@@ -289,7 +292,8 @@ class UnscentedFilterBase:
         self.Q = as_covariance(Q, "Q", n, definite=False)
         self.R = as_covariance(R, "R", definite=True)
         self.weights = merwe_weights(n, alpha, beta, kappa)
-        self.x, self.P = x.copy(), np.array(np.broadcast_to(_covariances(P0, "P0", n, lead), lead + (n, n)))
+        self.x = x.copy()
+        self.P = np.array(np.broadcast_to(kalman.initial_covariance(P0, n, lead[0] if lead else None), lead + (n, n)))
         self._factor: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         self.step = 0
         self.y: NDArray[np.float64] | None = None       # y, S, K and nis: of the last update
@@ -338,7 +342,7 @@ class UnscentedFilterBase:
             self.y, self.S = np.full(lead + (m,), np.nan), np.full(lead + (m, m), np.nan)
             self.K, self.nis = np.zeros(lead + (n, m)), (np.full(lead, np.nan) if lead else float("nan"))
             return False
-        RR = self.R if R is None else _covariances(R, "R", m, lead)
+        RR = self.R if R is None else _noise_covariance(R, m, lead)
         hh = self.h if h is None else _callable(h, "h")
         U = self._sqrt("P- (the predicted covariance)")
         self.x, self.P, U, self.y, self.S, self.K, nis = _update(self.x, self.P, U, zz, self.weights,
@@ -422,7 +426,7 @@ class BatchUnscentedKalmanFilter(UnscentedFilterBase):
 
 def run_filter(kf: UnscentedKalmanFilter | BatchUnscentedKalmanFilter, measurements: ArrayLike,
                truth: ArrayLike | None = None,
-               measurement_model: Callable[[int], Function] | None = None) -> ekf.FilterHistory:
+               measurement_model: Callable[[int], Function] | None = None) -> kalman.FilterRun:
     """Run ``kf`` (advanced in place) through ``measurements``: predict, then update, at each step.
 
     The interface and result of :func:`magcal_lite.ekf.run_filter`: ``measurements`` (n_steps, m)
@@ -443,8 +447,7 @@ def run_filter(kf: UnscentedKalmanFilter | BatchUnscentedKalmanFilter, measureme
     def record(k: int) -> None:
         xs[..., k, :], pd[..., k, :] = kf.x, kf.P[..., diag, diag]
         if nees is not None:
-            e = truth[..., k, :] - kf.x
-            nees[..., k] = np.einsum("...i,...i->...", e, np.linalg.solve(kf.P, e[..., None])[..., 0])
+            nees[..., k] = quadratic_form(truth[..., k, :] - kf.x, kf.P)
 
     record(0)
     for k in range(1, n_steps + 1):
@@ -452,7 +455,7 @@ def run_filter(kf: UnscentedKalmanFilter | BatchUnscentedKalmanFilter, measureme
         if kf.update(z[..., k - 1, :], h=measurement_model(k) if measurement_model is not None else None):
             ys[..., k - 1, :], nis[..., k - 1] = kf.y, kf.nis
         record(k)
-    return ekf.FilterHistory(x=xs, P_diag=pd, y=ys, nis=nis, nees=nees)
+    return kalman.FilterRun(x=xs, P_diag=pd, y=ys, nis=nis, updated=~np.isnan(z).any(axis=-1), nees=nees)
 
 
 @dataclass(frozen=True)

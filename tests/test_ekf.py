@@ -351,10 +351,10 @@ def test_state_indices_accept_arrays_and_name_the_problem():
 
 
 def test_stacked_spd_solve_matches_numpy():
-    from magcal_lite.ekf import _solve_spd_stacked
+    from magcal_lite.kalman import _solve
 
     rng = np.random.default_rng(44)
     A = rng.normal(size=(50, 6, 6))
     S = A @ np.swapaxes(A, 1, 2) + 1e-3 * np.eye(6)
     B = rng.normal(size=(50, 6, 7))
-    np.testing.assert_allclose(_solve_spd_stacked(S, B), np.linalg.solve(S, B), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(_solve(S, B), np.linalg.solve(S, B), rtol=1e-9, atol=1e-9)
