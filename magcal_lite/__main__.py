@@ -1,7 +1,7 @@
 """The command line: ``python -m magcal_lite compare [--trials N] [--seed S] [--table T] [--json PATH] [--out DIR]``.
 
 Defined in the chapter "The comparison, rerun" (``book/comparison.md``). It reruns the thesis's
-Tables 5.1-5.3 (:func:`magcal_lite.comparison.compare`), prints them beside the thesis's numbers,
+Tables 5.1-5.3 (:func:`magcal_lite.cli.compare`), prints them beside the thesis's numbers,
 writes the results as JSON and the figures as PNG files, each titled with its table. Bad arguments
 exit with status 2 and one line that says why, before anything is computed: an output path that
 cannot be written, and a number of trials whose memory the machine does not have, included.
@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from magcal_lite import comparison
+    from magcal_lite import cli, comparison
 
 #: The tables (``comparison.TABLES``), here so that a usage error costs no import of the harness.
 TABLES = ("5.1", "5.2", "5.3")
@@ -126,14 +126,14 @@ def _bytes(n: float) -> str:
 
 
 def check_memory(parser: argparse.ArgumentParser, args: argparse.Namespace, available: int | None) -> None:
-    """Refuse a run whose estimated memory (:func:`magcal_lite.comparison.memory_estimate`) exceeds ``available``."""
-    from magcal_lite import comparison
+    """Refuse a run whose estimated memory (:func:`magcal_lite.cli.memory_estimate`) exceeds ``available``."""
+    from magcal_lite import cli
 
-    need = comparison.memory_estimate(args.trials, args.table)
+    need = cli.memory_estimate(args.trials, args.table)
     if available is None or need <= available:
         return
-    base = comparison.memory_estimate(0, args.table)
-    per_trial = comparison.memory_estimate(1, args.table) - base
+    base = cli.memory_estimate(0, args.table)
+    per_trial = cli.memory_estimate(1, args.table) - base
     parser.error(f"--trials {args.trials} needs about {_bytes(need)} of memory ({_bytes(per_trial)} per trial), more "
                  f"than the {_bytes(available)} available: at most about {max((available - base) // per_trial, 0)} "
                  "trials fit")
@@ -148,9 +148,9 @@ def _print_ann(name: str, res: comparison.AnnTableResult, thesis: tuple[float, f
 
 
 def _print_estimation(name: str, res: comparison.TableResult, printed: dict) -> None:
-    from magcal_lite import comparison
+    from magcal_lite import cli, comparison
 
-    setup = comparison.setup_record(res.setup)
+    setup = cli.setup_record(res.setup)
     print(f"\nTable {name}: bias estimates, {res.n_trials} trials x {res.setup.n_steps} steps, "
           f"sigma read in {res.setup.sigma_unit}, gyro error {res.setup.gyro_noise_deg} deg")
     noise = comparison.thesis_noise_estimate(name)
@@ -191,17 +191,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     check_outputs(parser, args)
     check_memory(parser, args, _available_memory_bytes())
-    from magcal_lite import comparison
+    from magcal_lite import cli
     from magcal_lite.constants import thesis_tables
 
-    total = comparison.total_work(args.trials, args.table)
+    total = cli.total_work(args.trials, args.table)
     bar = None
     if not args.quiet and sys.stderr.isatty():
         from tqdm import tqdm
 
         bar = tqdm(total=total, unit="trial", file=sys.stderr, desc="compare")
     try:
-        run = comparison.compare(args.trials, args.seed, args.table, progress=bar.update if bar is not None else None)
+        run = cli.compare(args.trials, args.seed, args.table, progress=bar.update if bar is not None else None)
     finally:
         if bar is not None:
             bar.close()
@@ -213,7 +213,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if res is not None:
             _print_estimation(name, res, _printed_rows(printed[f"table_5_{name[-1]}"]))
     if args.json is not None:
-        args.json.write_text(comparison.dumps(run.json), encoding="utf-8")
+        args.json.write_text(cli.dumps(run.json), encoding="utf-8")
         print(f"\nwrote {args.json}")
     if args.out is not None:
         for path in _write_figures(run, args.out):
@@ -237,7 +237,7 @@ def figure_title(name: str, res: comparison.TableResult) -> str:
             f"sigma_m = {res.setup.magnetometer_std_G:.4f} G{gyro}")
 
 
-def _write_figures(run: comparison.ComparisonRun, out: pathlib.Path) -> list[pathlib.Path]:
+def _write_figures(run: cli.ComparisonRun, out: pathlib.Path) -> list[pathlib.Path]:
     import matplotlib
 
     matplotlib.use("Agg")

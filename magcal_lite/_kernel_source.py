@@ -156,7 +156,7 @@ def transpose(A: dict) -> dict:
 
 def ldl_solve(wr: _Writer, S: dict, B: dict, m: int, cols: int, tag: str = "") -> dict:
     """Symbols of S^-1 B by S = L D L^T (S symmetric positive definite, m x m; B m x cols)."""
-    L, d, u = {}, {}, {}
+    L, u = {}, {}
     for j in range(m):
         for k in range(j):
             if (j, k) in L:

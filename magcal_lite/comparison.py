@@ -3,25 +3,19 @@ their extensions.
 
 Defined in the chapter "The comparison, rerun" (``book/comparison.md``).
 
-One estimation trial (Tables 5.2-5.3): the attitude of eq. 5.1 is simulated for ``n_steps``
-steps of 2.5 s from the thesis's initial state; its six states are measured with white noise
-(the thesis's 0.0289 and 0.0069, read in ``sigma_unit``: degrees by default, as the thesis's EKF2
-column requires); Table 5.3 adds a further "gyro error" of ``gyro_noise_deg`` (deg) to the
-measured Euler angles; the magnetometer reads
-:math:`\mathbf m_k = A(\mathbf x_k)\mathbf M_k + \mathbf b + \mathbf v_k` with
-:math:`\mathbf v_k \sim \mathcal N(0, \sigma_m^2 I)` and the dipole field of eq. 2.1 along the
-orbit as :math:`\mathbf M_k`; :math:`\sigma_m` is estimated per table from the spread of the
-thesis's own trials (:func:`thesis_noise_estimate`). Every method of a trial sees the same random numbers (common random
-numbers): the same state measurements, the same gyro errors, the same magnetometer noise.
+One estimation trial (its set-up, simulation and estimators: :mod:`magcal_lite.estimation`, whose
+names are importable from here too) is run for every method of Tables 5.2-5.3 over many trials,
+with common random numbers; Table 5.1 reruns the ANN calibration. The command line's plumbing
+(:func:`compare`, :func:`to_json`, :func:`dumps`, :func:`total_work`, :func:`memory_estimate`,
+:func:`setup_record`) lives in :mod:`magcal_lite.cli` and is importable from here as well.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import time
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -29,34 +23,37 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
-from magcal_lite import __version__, ann_calibration, attitude, ekf, lsq, realtime_calibration, significance
+from magcal_lite import ann_calibration, attitude, ekf, lsq, realtime_calibration
 from magcal_lite import constants as C
 from magcal_lite import field as fieldmod
-from magcal_lite._validation import as_count, as_float_array, as_scalar, check_choice, check_rng
+from magcal_lite._validation import as_count, as_float_array, check_choice, check_rng
+from magcal_lite.estimation import (  # noqa: F401 (re-exported: the harness's names)
+    METHODS,
+    NOISE_METHODS,
+    TABLE_NOISE_G,
+    TABLES,
+    EstimationData,
+    EstimationSetup,
+    NoiseEstimate,
+    _check_data,
+    _trial_angles,
+    attitude_jacobian,
+    crlb_measured_sd,
+    crlb_sd,
+    ls_bias,
+    method_attitudes,
+    simulate_estimation,
+    thesis_noise_estimate,
+)
 
 __all__ = [
-    "METHODS",
-    "TABLES",
-    "NoiseEstimate",
-    "NOISE_METHODS",
-    "thesis_noise_estimate",
-    "TABLE_NOISE_G",
-    "EstimationSetup",
-    "setup_record",
-    "EstimationData",
     "MethodSummary",
     "PairedDifference",
     "TableResult",
     "AnnTableResult",
-    "simulate_estimation",
-    "ls_bias",
-    "method_attitudes",
     "run_estimation_table",
     "summarise",
     "paired_difference",
-    "crlb_sd",
-    "attitude_jacobian",
-    "crlb_measured_sd",
     "run_ann_table",
     "augmented_ekf_bias",
     "attitude_independent_bias",
@@ -64,340 +61,21 @@ __all__ = [
     "ann_ekf_bias",
     "realtime_bias",
     "igrf_reference_field",
-    "to_json",
-    "ComparisonRun",
-    "compare",
-    "total_work",
-    "memory_estimate",
-    "dumps",
 ]
-
-#: The thesis's three estimation methods: where the attitude fed to eq. 5.4 comes from.
-METHODS: tuple[str, ...] = ("GYRO+LS", "EKF1+LS", "EKF2+LS")
-#: Tables that the harness reruns.
-TABLES: tuple[str, ...] = ("5.1", "5.2", "5.3")
-#: Which states each filter measures (EKF1: all six; EKF2: the three rates).
-_MEASURED: dict[str, tuple[int, ...]] = {"EKF1+LS": (0, 1, 2, 3, 4, 5), "EKF2+LS": (3, 4, 5)}
 
 Progress = Callable[[int], Any]
 
-
-@dataclass(frozen=True)
-class NoiseEstimate:
-    r"""The magnetometer noise sigma_m implied by the spread of one of the thesis's tables.
-
-    Attributes
-    ----------
-    table : str
-        ``"5.2"`` or ``"5.3"``.
-    sigma_G : float
-        :math:`\hat\sigma_m = \sqrt{n}\,s_p`, G: eq. 5.4 averages n = 600 readings, so its spread
-        over trials is :math:`\sigma_m/\sqrt n` while the attitude's share is negligible.
-    interval_G : tuple of float
-        Confidence interval of sigma_m, G (chi-square on ``dof`` degrees of freedom).
-    dof : int
-        Degrees of freedom: 9 per printed row of 10 trials.
-    level : float
-    methods : tuple of str
-        The rows pooled.
-    """
-
-    table: str
-    sigma_G: float
-    interval_G: tuple[float, float]
-    dof: int
-    level: float
-    methods: tuple[str, ...]
+#: The command line's names, defined in :mod:`magcal_lite.cli` and re-exported here.
+_CLI_NAMES = frozenset({"setup_record", "to_json", "ComparisonRun", "compare", "total_work", "memory_estimate", "dumps"})
 
 
-#: The rows whose spread the magnetometer alone sets, under either reading of the sigmas.
-NOISE_METHODS: tuple[str, ...] = ("GYRO+LS", "EKF1+LS")
+def __getattr__(name: str) -> Any:
+    """The command line's names (:data:`_CLI_NAMES`), imported from ``magcal_lite.cli`` when first used."""
+    if name in _CLI_NAMES:
+        from magcal_lite import cli
 
-
-def thesis_noise_estimate(table: str, methods: Sequence[str] = NOISE_METHODS, level: float = 0.95) -> NoiseEstimate:
-    """Estimate sigma_m (G) from the printed per-trial estimates of Table ``"5.2"`` or ``"5.3"``.
-
-    The rows of ``methods`` are pooled about their own means (:func:`magcal_lite.significance.pooled_sd`) and
-    scaled by the square root of the steps per trial. The default rows, GYRO+LS and EKF1+LS, use an
-    attitude whose error moves eq. 5.4 by well under a tenth of sigma_m/sqrt(600) in either
-    reading; EKF2+LS is left out, so that its rows can test the reading (``book/ekf.md``). The
-    interval assumes independent, normal trials: the thesis's methods drew separate noise
-    (``book/comparison.md``) and the axes are independent.
-    """
-    check_choice(table, "table", ("5.2", "5.3"))
-    rows = C.thesis_tables()[f"table_5_{table[-1]}"]
-    names = tuple(methods)
-    for m in names:
-        check_choice(m, "methods", METHODS)
-    pooled = significance.pooled_sd([rows[m][c]["per_trial"] for m in names for c in ("bx", "by", "bz")], level)
-    root = np.sqrt(C.STEPS_PER_TRIAL)
-    return NoiseEstimate(table, float(pooled.sd * root), (float(pooled.interval[0] * root), float(pooled.interval[1] * root)),
-                         pooled.dof, pooled.level, names)
-
-
-#: sigma_m per table, G: the estimates that :meth:`EstimationSetup.table` uses.
-TABLE_NOISE_G: dict[str, float] = {t: thesis_noise_estimate(t).sigma_G for t in ("5.2", "5.3")}
-
-
-@dataclass(frozen=True)
-class EstimationSetup:
-    """The assumptions of one estimation experiment (Table 5.2 by default).
-
-    Parameters
-    ----------
-    n_steps : int
-        Steps of eq. 5.1 per trial (thesis: 600).
-    magnetometer_std_G : float
-        Magnetometer noise sigma_m per axis, G. The thesis says only "randn"; the spread of its
-        trials implies about a tenth of a gauss: default Table 5.2's estimate
-        (:data:`TABLE_NOISE_G`; :meth:`table` takes each table's own).
-    sigma_unit : {"deg", "rad"}
-        How to read the printed 0.0289 and 0.0069: degrees (default), as the thesis's EKF2 column
-        requires (``book/ekf.md``), or radians, the alternative.
-    gyro_noise_deg : float
-        Extra white error added to the measured Euler angles, deg (Table 5.3: 0.0289; Table 5.2: 0).
-    u0_deg : float
-        Argument of latitude at the first step, deg (the true bias is 10 % of the field at 1 deg).
-    true_bias_G : tuple of float
-        The bias to be estimated, G (Tables 5.2-5.3's "true" row).
-    params : AttitudeParams
-        The attitude model (eq. 5.1 as printed by default).
-    """
-
-    n_steps: int = C.STEPS_PER_TRIAL
-    magnetometer_std_G: float = TABLE_NOISE_G["5.2"]
-    sigma_unit: str = "deg"
-    gyro_noise_deg: float = 0.0
-    u0_deg: float = 1.0
-    true_bias_G: tuple[float, float, float] = tuple(float(v) for v in C.TRUE_BIAS_G)
-    params: attitude.AttitudeParams = field(default_factory=attitude.AttitudeParams)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "n_steps", as_count(self.n_steps, "n_steps", minimum=2))
-        object.__setattr__(self, "magnetometer_std_G", as_scalar(self.magnetometer_std_G, "magnetometer_std_G", positive=True))
-        check_choice(self.sigma_unit, "sigma_unit", ("deg", "rad"))
-        g = as_scalar(self.gyro_noise_deg, "gyro_noise_deg")
-        if g < 0:
-            raise ValueError(f"gyro_noise_deg must be >= 0 (a standard deviation, deg); got {g}")
-        object.__setattr__(self, "gyro_noise_deg", g)
-        object.__setattr__(self, "u0_deg", as_scalar(self.u0_deg, "u0_deg"))
-        b = as_float_array(self.true_bias_G, "true_bias_G")
-        if b.shape != (3,):
-            raise ValueError(f"true_bias_G must have three components (G); got shape {b.shape}")
-        object.__setattr__(self, "true_bias_G", tuple(float(v) for v in b))
-        if not isinstance(self.params, attitude.AttitudeParams):
-            raise TypeError(f"params must be an AttitudeParams; got {type(self.params).__name__}")
-
-    @classmethod
-    def table(cls, name: str, **changes: Any) -> EstimationSetup:
-        """The setup of Table ``"5.2"`` or ``"5.3"`` (gyro error 0.0289 deg), at that table's sigma_m, with ``changes``."""
-        check_choice(name, "name", ("5.2", "5.3"))
-        gyro = C.TABLE_5_3_ATTITUDE_NOISE_DEG if name == "5.3" else 0.0
-        return replace(cls(gyro_noise_deg=gyro, magnetometer_std_G=TABLE_NOISE_G[name]), **changes)
-
-
-def setup_record(setup: EstimationSetup) -> dict[str, Any]:
-    """Every assumption ``setup`` runs under, as a JSON-ready dict (the ``setup`` entry of the CLI's JSON)."""
-    if not isinstance(setup, EstimationSetup):
-        raise TypeError(f"setup must be an EstimationSetup; got {type(setup).__name__}")
-    source = next((f"estimated from Table {t}'s {' and '.join(NOISE_METHODS)} trials" for t, v in TABLE_NOISE_G.items()
-                   if v == setup.magnetometer_std_G), "given")
-    p = setup.params
-    return {
-        "package_version": __version__,
-        "sigma_unit": setup.sigma_unit,
-        "state_sigma": attitude.thesis_measurement_std(setup.sigma_unit).tolist(),
-        "magnetometer_std_G": setup.magnetometer_std_G,
-        "magnetometer_std_source": source,
-        "gyro_noise_deg": setup.gyro_noise_deg,
-        "n_steps": setup.n_steps,
-        "time_step_s": p.time_step_s,
-        "wheel_momentum_nms": p.wheel_momentum_nms,
-        "orbit_rate_rad_s": p.orbit_rate_rad_s,
-        "inertia_kg_m2": list(p.inertia_kg_m2),
-        "u0_deg": setup.u0_deg,
-        "true_bias_G": list(setup.true_bias_G),
-        "reference_field": "tilted dipole, eq. 2.1",
-        "wheel": p.wheel,
-        "dcm_form": p.dcm_form,
-        "gravity_gradient": p.gravity_gradient,
-        "torque_nm": list(p.torque_nm),
-        "initial_state": list(p.initial_state),
-        "ekf": {"P0": C.EKF_P0_SCALE, "Q": C.EKF_Q_SCALE, "R_sigma": "state_sigma of the measured states",
-                "measured_states": {m: list(idx) for m, idx in _MEASURED.items()}},
-        "common_random_numbers": True,
-    }
-
-
-@dataclass(frozen=True)
-class EstimationData:
-    """The simulated data of ``n_trials`` estimation trials (all methods use these).
-
-    Attributes
-    ----------
-    setup : EstimationSetup
-    t_s : numpy.ndarray, shape (n_steps + 1,)
-        Times, s.
-    states : numpy.ndarray, shape (N, n_steps + 1, 6)
-        True states (rad, rad/s).
-    measured_states : numpy.ndarray, shape (N, n_steps + 1, 6)
-        State measurements, gyro error included on the angles.
-    reference_field_G : numpy.ndarray, shape (n_steps + 1, 3)
-        The reference field M_k in the orbit frame, G (the dipole of eq. 2.1 unless replaced).
-    true_field_G : numpy.ndarray, shape (n_steps + 1, 3)
-        The field the magnetometer really sees, orbit frame, G (the same as the reference
-        unless the truth is another model).
-    magnetometer_G : numpy.ndarray, shape (N, n_steps + 1, 3)
-        Readings m_k = A(x_k) M_k(true) + b + v_k, body frame, G.
-    """
-
-    setup: EstimationSetup
-    t_s: NDArray[np.float64] = field(repr=False)
-    states: NDArray[np.float64] = field(repr=False)
-    measured_states: NDArray[np.float64] = field(repr=False)
-    reference_field_G: NDArray[np.float64] = field(repr=False)
-    true_field_G: NDArray[np.float64] = field(repr=False)
-    magnetometer_G: NDArray[np.float64] = field(repr=False)
-
-    @property
-    def n_trials(self) -> int:
-        """The number of trials N."""
-        return int(self.states.shape[0])
-
-
-def simulate_estimation(setup: EstimationSetup, n_trials: int, rng: np.random.Generator, *,
-                        true_field_G: ArrayLike | None = None) -> EstimationData:
-    """Simulate ``n_trials`` trials of the experiment of Tables 5.2-5.3.
-
-    The random numbers are drawn in a fixed order (state noise, gyro error, magnetometer noise),
-    the gyro error even when its standard deviation is 0, so that Tables 5.2 and 5.3 run from the
-    same seed share their state and magnetometer noise.
-
-    Parameters
-    ----------
-    setup : EstimationSetup
-    n_trials : int
-    rng : numpy.random.Generator
-        The only source of randomness.
-    true_field_G : array_like, shape (n_steps + 1, 3), optional
-        The field the magnetometer sees (orbit frame, G), if not the reference dipole (e.g.
-        IGRF-14, :func:`igrf_reference_field`).
-    """
-    if not isinstance(setup, EstimationSetup):
-        raise TypeError(f"setup must be an EstimationSetup; got {type(setup).__name__}")
-    n = as_count(n_trials, "n_trials")
-    check_rng(rng)
-    traj = attitude.simulate(setup.n_steps, setup.params, rng, sigma=attitude.thesis_measurement_std(setup.sigma_unit),
-                             n_trials=n)
-    gyro = rng.standard_normal((n, setup.n_steps + 1, 3)) * np.radians(setup.gyro_noise_deg)
-    measured = traj.measurements.copy()
-    measured[..., :3] += gyro
-    u_deg = fieldmod.argument_of_latitude_deg(traj.t_s, u0_deg=setup.u0_deg)
-    reference = fieldmod.dipole_field(u_deg)
-    if true_field_G is None:
-        truth = reference
-    else:
-        truth = as_float_array(true_field_G, "true_field_G")
-        if truth.shape != reference.shape:
-            raise ValueError(f"true_field_G must have shape {reference.shape} (orbit frame, G); got {truth.shape}")
-    A = attitude.dcm(traj.states[..., 0], traj.states[..., 1], traj.states[..., 2], setup.params.dcm_form)
-    body = np.einsum("nkij,kj->nki", A, truth)
-    mag = body + np.array(setup.true_bias_G) + setup.magnetometer_std_G * rng.standard_normal(body.shape)
-    return EstimationData(setup, traj.t_s, traj.states, measured, reference, truth, mag)
-
-
-def _trial_angles(value: ArrayLike, name: str, data: "EstimationData") -> NDArray[np.float64]:
-    """Roll, pitch, yaw per trial and step, shape (N, n_steps + 1, 3), or a ValueError naming ``name``."""
-    ang = as_float_array(value, name)
-    want = data.states.shape[:2] + (3,)
-    if ang.shape != want:
-        raise ValueError(f"{name} must have shape {want}; got {ang.shape}")
-    return ang
-
-
-def _check_data(data: object) -> EstimationData:
-    if not isinstance(data, EstimationData):
-        raise TypeError(f"data must be EstimationData (from simulate_estimation); got {type(data).__name__}")
-    return data
-
-
-def ls_bias(data: EstimationData, angles_rad: ArrayLike, reference_field_G: ArrayLike | None = None) -> NDArray[np.float64]:
-    """Eq. 5.4 for every trial, with the attitude from some source, over steps 1 ... n_steps.
-
-    Parameters
-    ----------
-    data : EstimationData
-    angles_rad : array_like, shape (N, n_steps + 1, 3)
-        Roll, pitch, yaw used to build A_k, rad.
-    reference_field_G : array_like, shape (n_steps + 1, 3), optional
-        The reference field M_k (default ``data.reference_field_G``).
-
-    Returns
-    -------
-    numpy.ndarray, shape (N, 3)
-        Bias estimates, G.
-    """
-    d = _check_data(data)
-    ang = _trial_angles(angles_rad, "angles_rad", d)
-    M = d.reference_field_G if reference_field_G is None else as_float_array(reference_field_G, "reference_field_G")
-    if M.shape != d.reference_field_G.shape:
-        raise ValueError(f"reference_field_G must have shape {d.reference_field_G.shape}; got {M.shape}")
-    A = attitude.dcm(ang[:, 1:, 0], ang[:, 1:, 1], ang[:, 1:, 2], d.setup.params.dcm_form)
-    residual = d.magnetometer_G[:, 1:] - np.einsum("nkij,kj->nki", A, M[1:])
-    # Eq. 5.4 is the mean residual: lsq.estimate_bias with A = I and M = 0 on the residuals.
-    n = residual.shape[1]
-    eye = np.broadcast_to(np.eye(3), (n, 3, 3))
-    return lsq.estimate_bias(residual, eye, np.zeros((n, 3))).bias
-
-
-def method_attitudes(data: EstimationData, method: str) -> NDArray[np.float64]:
-    """The attitude (N, n_steps + 1, 3) that ``method`` feeds to eq. 5.4, rad.
-
-    ``GYRO+LS``: the measured angles; ``EKF1+LS``/``EKF2+LS``: the thesis's filter (§5.2.2,
-    batched over the trials) on all six / the three rate measurements; ``truth``: the true
-    attitude (the reference for the Cramér-Rao bound).
-    """
-    d = _check_data(data)
-    check_choice(method, "method", METHODS + ("truth",))
-    if method == "truth":
-        return d.states[..., :3]
-    if method == "GYRO+LS":
-        return d.measured_states[..., :3]
-    idx = _MEASURED[method]
-    kf = ekf.thesis_filter(d.setup.params, measured_states=idx, sigma_unit=d.setup.sigma_unit, n_trials=d.n_trials)
-    hist = ekf.run_filter(kf, d.measured_states[:, 1:, list(idx)])
-    return hist.x[..., :3]
-
-
-def crlb_sd(setup: EstimationSetup) -> NDArray[np.float64]:
-    """The Cramér-Rao bound on the bias's standard deviation with the attitude known, G, shape (3,)."""
-    if not isinstance(setup, EstimationSetup):
-        raise TypeError(f"setup must be an EstimationSetup; got {type(setup).__name__}")
-    return np.sqrt(np.diag(lsq.crlb_bias(setup.magnetometer_std_G, n_samples=setup.n_steps)))
-
-
-def attitude_jacobian(data: EstimationData) -> NDArray[np.float64]:
-    """J_k = d(A M_k)/d(phi, theta, psi) along the true attitude of the first trial, steps 1 ... n, (n, 3, 3), G/rad.
-
-    The simulated truth has no process noise, so every trial flies the same attitude.
-    """
-    d = _check_data(data)
-    x = d.states[0, 1:]
-    dA = attitude.dcm_partials(x[:, 0], x[:, 1], x[:, 2], d.setup.params.dcm_form)    # (n, angle, 3, 3)
-    return np.swapaxes(np.einsum("kaij,kj->kai", dA, d.reference_field_G[1:]), -1, -2)
-
-
-def crlb_measured_sd(data: EstimationData) -> NDArray[np.float64]:
-    """The Cramér-Rao bound on the bias's sd with the attitude *measured* as GYRO+LS measures it, G, (3,).
-
-    ``lsq.crlb_bias_attitude_measured`` with the angles' error the state noise (in the setup's
-    reading) and the gyro error together; it lies between :func:`crlb_sd` (attitude known) and
-    the attitude-independent bound.
-    """
-    d = _check_data(data)
-    s = d.setup
-    angle_sd = np.hypot(attitude.thesis_measurement_std(s.sigma_unit)[:3], np.radians(s.gyro_noise_deg))
-    return np.sqrt(np.diag(lsq.crlb_bias_attitude_measured(s.magnetometer_std_G, attitude_jacobian(d), angle_sd)))
+        return getattr(cli, name)
+    raise AttributeError(f"module 'magcal_lite.comparison' has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -771,130 +449,3 @@ def igrf_reference_field(setup: EstimationSetup, date: _dt.datetime = _dt.dateti
     u = fieldmod.argument_of_latitude_deg(t, u0_deg=setup.u0_deg)
     orbit = fieldmod.orbit_facing_dipole(fieldmod.igrf_dipole(date).north_pole_longitude_deg, C.LAMBDA_STAR_DEG)
     return fieldmod.convert_field(fieldmod.igrf_along_orbit(orbit, u, date), "nT", "G")
-
-
-# --- the command line's output ----------------------------------------------------------------
-
-
-def _list(a: ArrayLike) -> list:
-    return np.asarray(a, dtype=float).tolist()
-
-
-def to_json(seed: int, trials: int, *, table_5_1: AnnTableResult | None = None,
-            table_5_1_random: AnnTableResult | None = None, table_5_2: TableResult | None = None,
-            table_5_3: TableResult | None = None) -> dict:
-    """The results as a JSON-ready dict in the shape the command line writes.
-
-    Keys: ``package_version`` (of magcal_lite), ``seed``, ``trials``; ``table_5_1`` and ``table_5_1_random`` ({"mean_deg", "rms_deg",
-    "per_trial": [{"mean_deg", "rms_deg"}, ...], "seconds"}); ``table_5_2`` and ``table_5_3``
-    ({method: {"mean": [3], "sd": [3], "se": [3], "per_trial": [[3], ...]}} for the three
-    methods, plus "attitude known", "seconds", "setup" (every assumption of the run,
-    :func:`setup_record`), "crlb_sd" and "crlb_measured_sd" (G, attitude known and measured));
-    ``true_bias`` (G) and ``noise_estimates`` (sigma_m per table with its interval, G) whenever
-    Table 5.2 or 5.3 ran. Tables not run are left out.
-    """
-    as_count(trials, "trials")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"seed must be an integer; got {type(seed).__name__}")
-    out: dict[str, Any] = {"package_version": __version__, "seed": int(seed), "trials": int(trials)}
-    for key, res in (("table_5_1", table_5_1), ("table_5_1_random", table_5_1_random)):
-        if res is None:
-            continue
-        if not isinstance(res, AnnTableResult):
-            raise TypeError(f"{key} must be an AnnTableResult; got {type(res).__name__}")
-        out[key] = {"mean_deg": res.mean_deg, "rms_deg": res.rms_deg, "seconds": res.seconds,
-                    "per_trial": [{"mean_deg": float(m), "rms_deg": float(r)}
-                                  for m, r in zip(res.per_trial_mean_deg, res.per_trial_rms_deg)]}
-    for key, res in (("table_5_2", table_5_2), ("table_5_3", table_5_3)):
-        if res is None:
-            continue
-        if not isinstance(res, TableResult):
-            raise TypeError(f"{key} must be a TableResult; got {type(res).__name__}")
-        out["true_bias"] = list(res.setup.true_bias_G)
-        out["noise_estimates"] = {f"table_{t.replace('.', '_')}": {"sigma_G": e.sigma_G, "interval_G": list(e.interval_G),
-                                                                 "level": e.level, "dof": e.dof, "rows": list(e.methods)}
-                                  for t, e in ((t, thesis_noise_estimate(t)) for t in ("5.2", "5.3"))}
-        block: dict[str, Any] = {"setup": setup_record(res.setup), "crlb_sd": _list(res.crlb_sd),
-                                 "crlb_measured_sd": _list(res.crlb_measured_sd)}
-        for m, s in res.methods.items():
-            block["attitude known" if m == "truth" else m] = {"mean": _list(s.mean), "sd": _list(s.sd), "se": _list(s.se),
-                                                             "per_trial": _list(s.per_trial)}
-        block["seconds"] = {("attitude known" if m == "truth" else m): float(v) for m, v in res.seconds.items()}
-        out[key] = block
-    return out
-
-
-@dataclass(frozen=True)
-class ComparisonRun:
-    """What :func:`compare` ran: the results of each table (None if not run) and the JSON dict."""
-
-    table_5_1: AnnTableResult | None
-    table_5_1_random: AnnTableResult | None
-    table_5_2: TableResult | None
-    table_5_3: TableResult | None
-    json: dict
-
-
-def compare(trials: int, seed: int, table: str = "all", *, progress: Progress | None = None,
-            chunk: int = 100) -> ComparisonRun:
-    """Run the tables the command line asks for, from one seed.
-
-    Each table draws from its own generator, ``numpy.random.default_rng([seed, k])`` with k = 1
-    (5.1), 2 (5.1 random), 3 (5.2 and 5.3: the same generator state for both, so that their
-    trials share the state noise and the magnetometer's standard normals; Table 5.3 then reuses
-    Table 5.2's EKF2, whose rate measurements are the same).
-    """
-    n = as_count(trials, "trials", minimum=2)
-    check_choice(table, "table", TABLES + ("all",))
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
-    run = (lambda t: table in (t, "all"))
-    t51 = t51r = t52 = t53 = None
-    if run("5.1"):
-        t51 = run_ann_table(ann_calibration.table_5_1_parameters(), np.random.default_rng([seed, 1]), progress=progress)
-        rng = np.random.default_rng([seed, 2])
-        t51r = run_ann_table(ann_calibration.draw_parameters(n, rng), rng, progress=progress)
-    if run("5.2"):
-        t52 = run_estimation_table(EstimationSetup.table("5.2"), n, np.random.default_rng([seed, 3]), chunk=chunk, progress=progress)
-    if run("5.3"):
-        t53 = run_estimation_table(EstimationSetup.table("5.3"), n, np.random.default_rng([seed, 3]), chunk=chunk,
-                                   progress=progress, reuse=t52)
-    return ComparisonRun(t51, t51r, t52, t53, to_json(seed, n, table_5_1=t51, table_5_1_random=t51r,
-                                                        table_5_2=t52, table_5_3=t53))
-
-
-def total_work(trials: int, table: str) -> int:
-    """How many progress units :func:`compare` reports for ``trials`` and ``table``."""
-    n = as_count(trials, "trials", minimum=2)
-    check_choice(table, "table", TABLES + ("all",))
-    work = 0
-    if table in ("5.1", "all"):
-        work += C.TRIALS_PER_TABLE + n
-    work += n * sum(table in (t, "all") for t in ("5.2", "5.3"))
-    return work
-
-
-#: What a run holds per trial at its peak, bytes, measured with tracemalloc on 600-step runs: the
-#: simulated states and their measurements, the readings and the direction cosine matrices of every
-#: trial at once (Tables 5.2-5.3; the filters run in blocks of ``chunk`` trials), and what Table
-#: 5.1's fresh draws keep. Beside them, the interpreter and its libraries (about 100 MB resident).
-_BYTES_PER_TRIAL = {"estimation": 270_000, "ann": 35_000}
-_BASE_BYTES = 120_000_000
-
-
-def memory_estimate(trials: int, table: str = "all") -> int:
-    """The memory :func:`compare` needs at its peak for ``trials`` trials of ``table``, bytes (about).
-
-    Linear in the trials: the simulation of Tables 5.2-5.3 draws every trial at once, about
-    270 kB each for 600 steps, so that a run's random numbers do not depend on how it is
-    blocked; the command line refuses a run that does not fit before it starts.
-    """
-    n = as_count(trials, "trials", minimum=0)
-    check_choice(table, "table", TABLES + ("all",))
-    kind = "ann" if table == "5.1" else "estimation"
-    return _BASE_BYTES + _BYTES_PER_TRIAL[kind] * n
-
-
-def dumps(result: Mapping[str, Any]) -> str:
-    """The JSON text of :func:`to_json`'s dict."""
-    return json.dumps(result, indent=1)

@@ -46,7 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import _kernels
 from magcal_lite._validation import as_covariance, as_float_array, as_square_matrix
-from magcal_lite.consistency import ChiSquareBounds, chi2_mean_bounds, nees, nees_bounds, nis, nis_bounds
+from magcal_lite.consistency import ChiSquareBounds, chi2_mean_bounds, nees, nees_bounds, nis, nis_bounds  # noqa: F401
 
 __all__ = [
     "predict",
@@ -60,12 +60,6 @@ __all__ = [
     "kalman_gain",
     "joseph_update",
     "short_form_update",
-    "nees",
-    "nis",
-    "ChiSquareBounds",
-    "chi2_mean_bounds",
-    "nees_bounds",
-    "nis_bounds",
 ]
 
 

@@ -13,7 +13,7 @@ import pytest
 
 import magcal_lite
 from magcal_lite import _kernels as kernels
-from magcal_lite import attitude, comparison, ekf, field, kalman
+from magcal_lite import attitude, comparison, ekf, kalman
 from magcal_lite import constants as C
 
 pytestmark = pytest.mark.skipif(not kernels.numba_available(), reason="numba is not installed")
