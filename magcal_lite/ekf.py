@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import _kernels, attitude, kalman
 from magcal_lite import constants as C
-from magcal_lite.consistency import quadratic_form
+from magcal_lite._history import check_run_inputs, record_run
 from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar
 
 
@@ -99,76 +99,7 @@ def _result(value: ArrayLike, name: str, shapes: tuple[tuple[int, ...], ...]) ->
     return arr
 
 
-class _ExtendedFilter:
-    """What the single and the batched EKF share: the model, ``predict`` and ``update``, which
-    call the equations of :mod:`magcal_lite.kalman` (one Joseph-form update for every filter)."""
-
-    def _setup(self, f: object, F_jacobian: object, h: object, H_jacobian: object, Q: ArrayLike, R: ArrayLike,
-               x: NDArray[np.float64], P0: ArrayLike, roll_index: int | None, n_trials: int | None) -> None:
-        self.f, self.F_jacobian, self.h, self.H_jacobian = _model_functions(f, F_jacobian, h, H_jacobian)
-        n = x.shape[-1]
-        self.Q = as_covariance(Q, "Q", n, definite=False)
-        self.R = as_covariance(R, "R", definite=True)
-        self.x = x.copy()
-        self.P = np.array(np.broadcast_to(kalman.initial_covariance(P0, n, n_trials), x.shape + (n,)))
-        self.roll_index = _roll_index(roll_index, n)
-        self.y: NDArray[np.float64] | None = None
-        self.S: NDArray[np.float64] | None = None
-        self.K: NDArray[np.float64] | None = None
-        self.nis: NDArray[np.float64] | None = None
-
-    @property
-    def dim_x(self) -> int:
-        """The number of states n."""
-        return self.x.shape[-1]
-
-    @property
-    def dim_z(self) -> int:
-        """The number of measurements m."""
-        return self.R.shape[0]
-
-    def _jacobian(self, fn: Function, name: str, rows: int) -> NDArray[np.float64]:
-        """``fn(x)``, checked: (rows, n), or one per trial (N, rows, n) for a batch."""
-        shape = (rows, self.dim_x)
-        return _result(fn(self.x), name, (shape, self.x.shape[:-1] + shape))
-
-    def predict(self) -> None:
-        """Time update, eqs. 4.30-4.31: x = f(x), P = F P F^T + Q with F at the old x."""
-        F = self._jacobian(self.F_jacobian, "F_jacobian", self.dim_x)
-        fx = _result(self.f(self.x), "f", (self.x.shape,))
-        self.x, self.P = kalman._predict(self.x, self.P, F, self.Q, fx=fx)
-
-    def update(self, z: ArrayLike, h: Function | None = None, H_jacobian: Function | None = None) -> bool:
-        """Measurement update, eqs. 4.32-4.34 in Joseph form; returns whether it was applied.
-
-        Parameters
-        ----------
-        z : array_like, shape (m,), or (N, m) for a batch
-            The measurement. A row holding NaN (a telemetry gap) is skipped: x and P keep their
-            predicted values, ``y`` and ``nis`` are NaN and ``K`` zero.
-        h, H_jacobian : callable, optional
-            Use these instead of the constructor's for this update (a time-varying measurement).
-
-        Returns
-        -------
-        bool
-            Whether the measurement was applied (in a batch: to at least one trial), as
-            :meth:`magcal_lite.kalman.KalmanFilter.update` and the UKF's ``update`` return.
-        After the update ``y``, ``S``, ``K`` and ``nis`` hold the innovation z - h(x-), its
-        covariance, the gain and the NIS y^T S^-1 y.
-        """
-        m = self.dim_z
-        lead = self.x.shape[:-1]
-        z = as_float_array(z, "z", allow_nan=True)
-        if z.shape != lead + (m,):
-            raise ValueError(f"z must have shape {lead + (m,)}; got shape {z.shape}")
-        hx = _result((h or self.h)(self.x), "h", (lead + (m,),))
-        H = self._jacobian(H_jacobian or self.H_jacobian, "H_jacobian", m)
-        self.x, self.P, self.y, self.S, self.K, self.nis = kalman._update(self.x, self.P, z, H, self.R, hx=hx)
-        return bool(not np.isnan(z).any(axis=-1).all())
-
-
-class ExtendedKalmanFilter(_ExtendedFilter):
+class ExtendedKalmanFilter:
     """The extended Kalman filter of eqs. 4.30-4.34, one state vector, Joseph-form update.
 
     Parameters
@@ -216,8 +147,73 @@ class ExtendedKalmanFilter(_ExtendedFilter):
             raise ValueError(f"x0 must be a state vector of shape (n,); got shape {x.shape}")
         self._setup(f, F_jacobian, h, H_jacobian, Q, R, x, P0, roll_index, None)
 
+    def _setup(self, f: object, F_jacobian: object, h: object, H_jacobian: object, Q: ArrayLike, R: ArrayLike,
+               x: NDArray[np.float64], P0: ArrayLike, roll_index: int | None, n_trials: int | None) -> None:
+        self.f, self.F_jacobian, self.h, self.H_jacobian = _model_functions(f, F_jacobian, h, H_jacobian)
+        n = x.shape[-1]
+        self.Q = as_covariance(Q, "Q", n, definite=False)
+        self.R = as_covariance(R, "R", definite=True)
+        self.x = x.copy()
+        self.P = np.array(np.broadcast_to(kalman.initial_covariance(P0, n, n_trials), x.shape + (n,)))
+        self.roll_index = _roll_index(roll_index, n)
+        self.y: NDArray[np.float64] | None = None
+        self.S: NDArray[np.float64] | None = None
+        self.K: NDArray[np.float64] | None = None
+        self.nis: NDArray[np.float64] | None = None
 
-class BatchExtendedKalmanFilter(_ExtendedFilter):
+    @property
+    def dim_x(self) -> int:
+        """The number of states n."""
+        return self.x.shape[-1]
+
+    @property
+    def dim_z(self) -> int:
+        """The number of measurements m."""
+        return self.R.shape[0]
+
+    def _jacobian(self, fn: Function, name: str, rows: int) -> NDArray[np.float64]:
+        """``fn(x)``, checked: (rows, n), or one per trial (N, rows, n) for a batch."""
+        shape = (rows, self.dim_x)
+        return _result(fn(self.x), name, (shape, self.x.shape[:-1] + shape))
+
+    def predict(self) -> None:
+        """Time update, eqs. 4.30-4.31: x = f(x), P = F P F^T + Q with F at the old x."""
+        F = self._jacobian(self.F_jacobian, "F_jacobian", self.dim_x)
+        fx = _result(self.f(self.x), "f", (self.x.shape,))
+        self.x, self.P = kalman._predict(self.x, self.P, F, self.Q, fx=fx)
+
+    def update(self, z: ArrayLike, h: Function | None = None, H_jacobian: Function | None = None) -> bool:
+        """Measurement update, eqs. 4.32-4.34 in Joseph form; returns whether it was applied.
+
+        After the update ``y``, ``S``, ``K`` and ``nis`` hold the innovation z - h(x-), its
+        covariance, the gain and the NIS y^T S^-1 y.
+
+        Parameters
+        ----------
+        z : array_like, shape (m,), or (N, m) for a batch
+            The measurement. A row holding NaN (a telemetry gap) is skipped: x and P keep their
+            predicted values, ``y`` and ``nis`` are NaN and ``K`` zero.
+        h, H_jacobian : callable, optional
+            Use these instead of the constructor's for this update (a time-varying measurement).
+
+        Returns
+        -------
+        bool
+            Whether the measurement was applied (in a batch: to at least one trial), as
+            :meth:`magcal_lite.kalman.KalmanFilter.update` and the UKF's ``update`` return.
+        """
+        m = self.dim_z
+        lead = self.x.shape[:-1]
+        z = as_float_array(z, "z", allow_nan=True)
+        if z.shape != lead + (m,):
+            raise ValueError(f"z must have shape {lead + (m,)}; got shape {z.shape}")
+        hx = _result((h or self.h)(self.x), "h", (lead + (m,),))
+        H = self._jacobian(H_jacobian or self.H_jacobian, "H_jacobian", m)
+        self.x, self.P, self.y, self.S, self.K, self.nis = kalman._update(self.x, self.P, z, H, self.R, hx=hx)
+        return bool(not np.isnan(z).any(axis=-1).all())
+
+
+class BatchExtendedKalmanFilter(ExtendedKalmanFilter):
     """Many independent extended Kalman filters stepped together, for Monte Carlo.
 
     The same equations and methods as :class:`ExtendedKalmanFilter`, vectorised over a leading
@@ -256,25 +252,6 @@ class BatchExtendedKalmanFilter(_ExtendedFilter):
 FilterHistory = kalman.FilterRun
 
 
-def check_run_inputs(measurements: ArrayLike, truth: ArrayLike | None, measurement_model: object,
-                     lead: tuple[int, ...], n: int, m: int, returns: str
-                     ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-    """The inputs of a filter run (this module's and the UKF's), checked: ``measurements`` of shape
-    ``lead + (n_steps, m)`` (NaN allowed: a skipped update), ``truth`` of ``lead + (n_steps + 1, n)``
-    or None, ``measurement_model`` a function of the step returning ``returns``, or None."""
-    z = as_float_array(measurements, "measurements", allow_nan=True)
-    if z.ndim != len(lead) + 2 or z.shape[:len(lead)] != lead or z.shape[-1] != m:
-        raise ValueError(f"measurements must have shape {lead + ('n_steps', m)}; got shape {z.shape}")
-    n_steps = z.shape[-2]
-    if truth is not None:
-        truth = as_float_array(truth, "truth")
-        if truth.shape != lead + (n_steps + 1, n):
-            raise ValueError(f"truth must have shape {lead + (n_steps + 1, n)}; got shape {truth.shape}")
-    if measurement_model is not None and not callable(measurement_model):
-        raise TypeError(f"measurement_model must be a function of the step k returning {returns}")
-    return z, truth
-
-
 def run_filter(
     kf: ExtendedKalmanFilter | BatchExtendedKalmanFilter,
     measurements: ArrayLike,
@@ -307,37 +284,17 @@ def run_filter(
     lead = (kf.x.shape[0],) if batch else ()
     n = kf.x.shape[-1]
     z, truth = check_run_inputs(measurements, truth, measurement_model, lead, n, m, "(h, H_jacobian)")
-    n_steps = z.shape[-2]
     _kernels.check_backend(backend)
     compiled = _kernels.run_ekf(kf, z, truth, measurement_model, backend) if batch else None
     if compiled is not None:                              # the compiled kernel ran it
         return compiled
-    xs = np.empty(lead + (n_steps + 1, n))
-    pd = np.empty(lead + (n_steps + 1, n))
-    ys = np.empty(lead + (n_steps, m))
-    nis = np.empty(lead + (n_steps,))
-    nees = np.empty(lead + (n_steps + 1,)) if truth is not None else None
-    diag = np.arange(n)
 
-    def record(k: int) -> None:
-        xs[..., k, :] = kf.x
-        pd[..., k, :] = kf.P[..., diag, diag]
-        if nees is not None:
-            nees[..., k] = quadratic_form(truth[..., k, :] - kf.x, kf.P)
-
-    record(0)
-    for k in range(1, n_steps + 1):
+    def step(k: int, z_k: NDArray[np.float64]) -> bool:
         kf.predict()
         h, H = measurement_model(k) if measurement_model is not None else (None, None)
-        kf.update(z[..., k - 1, :], h, H)
-        ys[..., k - 1, :], nis[..., k - 1] = kf.y, kf.nis
-        record(k)
-    crossings = None
-    if kf.roll_index is not None:
-        side = np.cos(xs[..., kf.roll_index]) > 0
-        crossings = np.count_nonzero(side[..., 1:] != side[..., :-1], axis=-1)
-    return FilterHistory(x=xs, P_diag=pd, y=ys, nis=nis, updated=~np.isnan(z).any(axis=-1), nees=nees,
-                         roll_crossings=crossings)
+        return kf.update(z_k, h, H)
+
+    return record_run(kf, z, truth, step, kf.roll_index)
 
 
 def thesis_filter(

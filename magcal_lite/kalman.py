@@ -45,8 +45,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import _kernels
+from magcal_lite._history import FilterRun
 from magcal_lite._validation import as_covariance, as_float_array, as_square_matrix
-from magcal_lite.consistency import ChiSquareBounds, chi2_mean_bounds, nees, nees_bounds, nis, nis_bounds  # noqa: F401
+from magcal_lite._consistency import ChiSquareBounds, chi2_mean_bounds, nees, nees_bounds, nis, nis_bounds
 
 __all__ = [
     "predict",
@@ -54,12 +55,18 @@ __all__ = [
     "Update",
     "KalmanFilter",
     "FilterRun",
-    "FilterHistory",
     "run_filter",
     "run_filter_batch",
     "kalman_gain",
     "joseph_update",
     "short_form_update",
+    "initial_covariance",
+    "nees",
+    "nis",
+    "ChiSquareBounds",
+    "chi2_mean_bounds",
+    "nees_bounds",
+    "nis_bounds",
 ]
 
 
@@ -408,63 +415,6 @@ def _control(B: NDArray[np.float64] | None, u: ArrayLike | None) -> NDArray[np.f
 
 
 # --- runs over whole sequences --------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class FilterRun:
-    """What a filter did over a measurement sequence (one trial, or ``(trials, ...)`` batched).
-
-    The one history type of the course's filters: :func:`run_filter` and :func:`run_filter_batch`
-    fill the first eight fields, ``magcal_lite.ekf.run_filter`` and ``magcal_lite.ukf.run_filter``
-    (which advance a filter object and also record its start) fill ``x``, ``P_diag``, ``y``,
-    ``nis``, ``updated``, ``nees`` and ``roll_crossings``; a field a run does not record is None.
-    ``magcal_lite.ekf.FilterHistory`` is this class.
-
-    Attributes
-    ----------
-    x : numpy.ndarray, shape ([trials,] steps, n) or ([trials,] steps + 1, n)
-        The a posteriori estimates, one per measurement; the object runs put the initial
-        estimate x0 first (steps + 1 rows).
-    P : numpy.ndarray, shape ([trials,] steps, n, n), or None
-        Their covariances.
-    x_prior, P_prior : numpy.ndarray or None
-        The a priori (predicted) estimates and covariances, shapes of ``x`` and ``P``.
-    y : numpy.ndarray, shape ([trials,] steps, m)
-        Innovations z - h(x-); NaN where the update was skipped.
-    S : numpy.ndarray, shape ([trials,] steps, m, m), or None
-        Innovation covariances.
-    nis : numpy.ndarray, shape ([trials,] steps)
-        Normalised innovation squared y^T S^-1 y; NaN where the update was skipped.
-    updated : numpy.ndarray of bool, shape ([trials,] steps)
-        False where the measurement held NaN and the update was skipped.
-    P_diag : numpy.ndarray, shape of ``x``
-        The variances (diagonal of P), in the squared units of the states (from ``P`` when not given).
-    nees : numpy.ndarray, shape ([trials,] steps + 1), or None
-        Normalised estimation error squared against the truth given to the run, from x0 on.
-    roll_crossings : numpy.ndarray of int, shape ([trials,]), or None
-        For a filter with a ``roll_index``: how many times its roll estimate crossed +/-90 deg
-        (cos phi changed sign between steps), the singularity of eq. 5.1.
-    """
-
-    x: NDArray[np.float64]
-    P: NDArray[np.float64] | None = None
-    x_prior: NDArray[np.float64] | None = None
-    P_prior: NDArray[np.float64] | None = None
-    y: NDArray[np.float64] | None = None
-    S: NDArray[np.float64] | None = None
-    nis: NDArray[np.float64] | None = None
-    updated: NDArray[np.bool_] | None = None
-    P_diag: NDArray[np.float64] | None = None
-    nees: NDArray[np.float64] | None = None
-    roll_crossings: NDArray[np.int64] | None = None
-
-    def __post_init__(self) -> None:
-        if self.P_diag is None and self.P is not None:
-            object.__setattr__(self, "P_diag", np.diagonal(self.P, axis1=-2, axis2=-1))
-
-
-#: The name the EKF chapter uses for :class:`FilterRun`.
-FilterHistory = FilterRun
-
 
 def run_filter_batch(F: ArrayLike, H: ArrayLike, Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike,
                      zs: ArrayLike, us: ArrayLike | None = None, B: ArrayLike | None = None, *,

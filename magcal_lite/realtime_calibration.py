@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import ekf, kalman, lsq, ukf
 from magcal_lite._validation import as_covariance, as_float_array, as_scalar, check_choice
-from magcal_lite.consistency import quadratic_form
+from magcal_lite._history import record_run
 
 __all__ = [
     "PARAMETERS",
@@ -333,20 +333,14 @@ def calibrate_realtime(measured: ArrayLike, reference_norm: ArrayLike, noise_std
     gaps = np.isnan(m).any(axis=-1)
     m_safe = np.where(gaps[..., None], 0.0, m)                  # h must stay finite on skipped rows
     z = np.where(gaps, np.nan, np.sum(m_safe * m_safe, axis=-1) - np.broadcast_to(H, (N, n_steps)) ** 2)
-    xs, pd = np.empty((N, n_steps + 1, p)), np.empty((N, n_steps + 1, p))
-    nis = np.full((N, n_steps), np.nan)
-    nees = None if xt is None else np.empty((N, n_steps + 1))
-    diag = np.arange(p)
+    truth_steps = None if xt is None else np.broadcast_to(xt, (N, n_steps + 1, p))
 
-    def record(k: int) -> None:
-        xs[:, k], pd[:, k] = kf.x, kf.P[:, diag, diag]
-        if nees is not None:
-            nees[:, k] = quadratic_form(xt - kf.x, kf.P)
+    def step(k: int, z_k: NDArray[np.float64]) -> bool:
+        calibration_step(kf, z_k[:, 0], m_safe[:, k - 1], s)
+        return True
 
-    record(0)
-    for k in range(n_steps):
-        nis[:, k] = calibration_step(kf, z[:, k], m_safe[:, k], s)
-        record(k + 1)
+    run = record_run(kf, z[..., None], truth_steps, step)
+    xs, pd, nis, nees = run.x, run.P_diag, run.nis, run.nees
     out = RealtimeCalibrationRun(method, parameters, xs, pd, kf.P.copy(), np.where(gaps, np.nan, nis), nees,
                                  list(PARAMETERS[parameters]))
     if single:

@@ -32,9 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite import ekf, kalman
+from magcal_lite import kalman
 from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar
-from magcal_lite.consistency import quadratic_form
+from magcal_lite._history import check_run_inputs, record_run
 
 __all__ = ["SigmaPointWeights", "merwe_weights", "sigma_points", "unscented_transform", "CovarianceError",
            "UnscentedFilterBase", "UnscentedKalmanFilter", "BatchUnscentedKalmanFilter", "run_filter", "FilterpyRun",
@@ -435,27 +435,13 @@ def run_filter(kf: UnscentedKalmanFilter | BatchUnscentedKalmanFilter, measureme
     """
     if not isinstance(kf, (UnscentedKalmanFilter, BatchUnscentedKalmanFilter)):
         raise TypeError(f"kf must be an UnscentedKalmanFilter or BatchUnscentedKalmanFilter; got {type(kf).__name__}")
-    lead = kf.x.shape[:-1]
-    n, m = kf.dim_x, kf.dim_z
-    z, truth = ekf.check_run_inputs(measurements, truth, measurement_model, lead, n, m, "h")
-    n_steps = z.shape[-2]
-    xs, pd = np.empty(lead + (n_steps + 1, n)), np.empty(lead + (n_steps + 1, n))
-    ys, nis = np.full(lead + (n_steps, m), np.nan), np.full(lead + (n_steps,), np.nan)
-    nees = np.empty(lead + (n_steps + 1,)) if truth is not None else None
-    diag = np.arange(n)
+    z, truth = check_run_inputs(measurements, truth, measurement_model, kf.x.shape[:-1], kf.dim_x, kf.dim_z, "h")
 
-    def record(k: int) -> None:
-        xs[..., k, :], pd[..., k, :] = kf.x, kf.P[..., diag, diag]
-        if nees is not None:
-            nees[..., k] = quadratic_form(truth[..., k, :] - kf.x, kf.P)
-
-    record(0)
-    for k in range(1, n_steps + 1):
+    def step(k: int, z_k: NDArray[np.float64]) -> bool:
         kf.predict()
-        if kf.update(z[..., k - 1, :], h=measurement_model(k) if measurement_model is not None else None):
-            ys[..., k - 1, :], nis[..., k - 1] = kf.y, kf.nis
-        record(k)
-    return kalman.FilterRun(x=xs, P_diag=pd, y=ys, nis=nis, updated=~np.isnan(z).any(axis=-1), nees=nees)
+        return kf.update(z_k, h=measurement_model(k) if measurement_model is not None else None)
+
+    return record_run(kf, z, truth, step)
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,8 @@
 r"""Consistency of a Kalman filter: the NEES and the NIS, and the chi-square bounds of their averages.
 
 Defined in the chapter "The Kalman filter" (``book/kalman.md``) and used by every filter of the
-course (``magcal_lite.kalman``, ``ekf``, ``ukf``); importable from ``magcal_lite.kalman`` as well.
+course (``magcal_lite.kalman``, ``ekf``, ``ukf``); the public names are those of
+``magcal_lite.kalman``, where the chapters import them.
 """
 
 from __future__ import annotations
