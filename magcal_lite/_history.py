@@ -11,12 +11,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from magcal_lite._consistency import quadratic_form
-from magcal_lite._validation import as_float_array
 
-__all__ = ["FilterRun", "check_run_inputs", "record_run"]
+__all__ = ["FilterRun", "record_run"]
 
 
 @dataclass(frozen=True)
@@ -70,25 +69,6 @@ class FilterRun:
     def __post_init__(self) -> None:
         if self.P_diag is None and self.P is not None:
             object.__setattr__(self, "P_diag", np.diagonal(self.P, axis1=-2, axis2=-1))
-
-
-def check_run_inputs(measurements: ArrayLike, truth: ArrayLike | None, measurement_model: object,
-                     lead: tuple[int, ...], n: int, m: int, returns: str
-                     ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
-    """The inputs of a filter run (this module's and the UKF's), checked: ``measurements`` of shape
-    ``lead + (n_steps, m)`` (NaN allowed: a skipped update), ``truth`` of ``lead + (n_steps + 1, n)``
-    or None, ``measurement_model`` a function of the step returning ``returns``, or None."""
-    z = as_float_array(measurements, "measurements", allow_nan=True)
-    if z.ndim != len(lead) + 2 or z.shape[:len(lead)] != lead or z.shape[-1] != m:
-        raise ValueError(f"measurements must have shape {lead + ('n_steps', m)}; got shape {z.shape}")
-    n_steps = z.shape[-2]
-    if truth is not None:
-        truth = as_float_array(truth, "truth")
-        if truth.shape != lead + (n_steps + 1, n):
-            raise ValueError(f"truth must have shape {lead + (n_steps + 1, n)}; got shape {truth.shape}")
-    if measurement_model is not None and not callable(measurement_model):
-        raise TypeError(f"measurement_model must be a function of the step k returning {returns}")
-    return z, truth
 
 
 def record_run(kf: Any, z: NDArray[np.float64], truth: NDArray[np.float64] | None,

@@ -34,7 +34,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import _kernels, attitude, kalman
 from magcal_lite import constants as C
-from magcal_lite._history import check_run_inputs, record_run
+from magcal_lite._filter_checks import Function, check_roll_index, check_run_inputs, model_functions, model_result, state_indices
+from magcal_lite._filterpy_runs import ekf_filterpy_run as filterpy_run
+from magcal_lite._history import record_run
 from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar
 
 
@@ -50,53 +52,6 @@ __all__ = [
     "bias_filter",
 ]
 
-Function = Callable[[NDArray[np.float64]], ArrayLike]
-
-
-def _callable(fn: object, name: str) -> Function:
-    if not callable(fn):
-        raise TypeError(f"{name} must be a function of the state vector; got {type(fn).__name__}")
-    return fn  # type: ignore[return-value]
-
-
-def _state_indices(value: object, name: str, *, allow_empty: bool) -> tuple[int, ...]:
-    """Distinct attitude-state indices 0-5 from a sequence or a 1-D integer array."""
-    if isinstance(value, np.ndarray):
-        if value.ndim != 1 or not (value.size == 0 or np.issubdtype(value.dtype, np.integer)):
-            raise ValueError(f"{name} must be a 1-D sequence of integer state indices 0-5; got an array of"
-                             f" dtype {value.dtype} and shape {value.shape}")
-        value = value.tolist()
-    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
-        raise TypeError(f"{name} must be a sequence of state indices 0-5, e.g. (3, 4, 5); got {type(value).__name__}")
-    idx = tuple(value)
-    if any(isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < 6 for i in idx):
-        raise ValueError(f"{name} must hold state indices 0-5 (phi, theta, psi, omega_x, omega_y, omega_z); got {value!r}")
-    if len(set(idx)) != len(idx):
-        raise ValueError(f"{name} must hold distinct state indices; got {value!r}")
-    if not idx and not allow_empty:
-        raise ValueError(f"{name} must name at least one state; got {value!r}")
-    return tuple(int(i) for i in idx)
-
-
-def _roll_index(value: object, n: int) -> int | None:
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value < n:
-        raise ValueError(f"roll_index must be None or a state index 0 ... {n - 1}; got {value!r}")
-    return int(value)
-
-
-def _model_functions(f: object, F_jacobian: object, h: object, H_jacobian: object) -> tuple[Function, ...]:
-    """The four model functions of an EKF, each checked to be callable."""
-    return tuple(_callable(fn, name) for fn, name in
-                 ((f, "f"), (F_jacobian, "F_jacobian"), (h, "h"), (H_jacobian, "H_jacobian")))
-
-
-def _result(value: ArrayLike, name: str, shapes: tuple[tuple[int, ...], ...]) -> NDArray[np.float64]:
-    arr = as_float_array(value, f"{name}(x)")
-    if arr.shape not in shapes:
-        raise ValueError(f"{name}(x) must return shape {' or '.join(map(str, shapes))}; got shape {arr.shape}")
-    return arr
 
 
 class ExtendedKalmanFilter:
@@ -149,13 +104,13 @@ class ExtendedKalmanFilter:
 
     def _setup(self, f: object, F_jacobian: object, h: object, H_jacobian: object, Q: ArrayLike, R: ArrayLike,
                x: NDArray[np.float64], P0: ArrayLike, roll_index: int | None, n_trials: int | None) -> None:
-        self.f, self.F_jacobian, self.h, self.H_jacobian = _model_functions(f, F_jacobian, h, H_jacobian)
+        self.f, self.F_jacobian, self.h, self.H_jacobian = model_functions(f, F_jacobian, h, H_jacobian)
         n = x.shape[-1]
         self.Q = as_covariance(Q, "Q", n, definite=False)
         self.R = as_covariance(R, "R", definite=True)
         self.x = x.copy()
         self.P = np.array(np.broadcast_to(kalman.initial_covariance(P0, n, n_trials), x.shape + (n,)))
-        self.roll_index = _roll_index(roll_index, n)
+        self.roll_index = check_roll_index(roll_index, n)
         self.y: NDArray[np.float64] | None = None
         self.S: NDArray[np.float64] | None = None
         self.K: NDArray[np.float64] | None = None
@@ -174,12 +129,12 @@ class ExtendedKalmanFilter:
     def _jacobian(self, fn: Function, name: str, rows: int) -> NDArray[np.float64]:
         """``fn(x)``, checked: (rows, n), or one per trial (N, rows, n) for a batch."""
         shape = (rows, self.dim_x)
-        return _result(fn(self.x), name, (shape, self.x.shape[:-1] + shape))
+        return model_result(fn(self.x), name, shape, self.x.shape[:-1] + shape)
 
     def predict(self) -> None:
         """Time update, eqs. 4.30-4.31: x = f(x), P = F P F^T + Q with F at the old x."""
         F = self._jacobian(self.F_jacobian, "F_jacobian", self.dim_x)
-        fx = _result(self.f(self.x), "f", (self.x.shape,))
+        fx = model_result(self.f(self.x), "f", self.x.shape)
         self.x, self.P = kalman._predict(self.x, self.P, F, self.Q, fx=fx)
 
     def update(self, z: ArrayLike, h: Function | None = None, H_jacobian: Function | None = None) -> bool:
@@ -207,7 +162,7 @@ class ExtendedKalmanFilter:
         z = as_float_array(z, "z", allow_nan=True)
         if z.shape != lead + (m,):
             raise ValueError(f"z must have shape {lead + (m,)}; got shape {z.shape}")
-        hx = _result((h or self.h)(self.x), "h", (lead + (m,),))
+        hx = model_result((h or self.h)(self.x), "h", lead + (m,))
         H = self._jacobian(H_jacobian or self.H_jacobian, "H_jacobian", m)
         self.x, self.P, self.y, self.S, self.K, self.nis = kalman._update(self.x, self.P, z, H, self.R, hx=hx)
         return bool(not np.isnan(z).any(axis=-1).all())
@@ -333,7 +288,7 @@ def thesis_filter(
     p = attitude.AttitudeParams() if params is None else params
     if not isinstance(p, attitude.AttitudeParams):
         raise TypeError(f"params must be an AttitudeParams; got {type(p).__name__}")
-    idx = list(_state_indices(measured_states, "measured_states", allow_empty=False))
+    idx = list(state_indices(measured_states, "measured_states", allow_empty=False))
     H = np.eye(6)[idx]
     R = np.diag(attitude.thesis_measurement_std(sigma_unit)[idx] ** 2)
     Q, P0, x0 = q_scale * np.eye(6), p0_scale * np.eye(6), np.array(p.initial_state)
@@ -356,49 +311,6 @@ def thesis_filter(
         raise ValueError(f"n_trials must be a positive integer or None; got {n_trials!r}")
     batch = BatchExtendedKalmanFilter(f, F, h, H_jacobian, Q, R, np.tile(x0, (int(n_trials), 1)), P0, roll_index=0)
     return _kernels.mark_attitude(batch, p, tuple(idx))    # run_filter may then use the compiled kernel
-
-
-def filterpy_run(f: Function, F_jacobian: Function, h: Function, H_jacobian: Function, Q: ArrayLike, R: ArrayLike,
-                 x0: ArrayLike, P0: ArrayLike, measurements: ArrayLike) -> NDArray[np.float64]:
-    """The same filter run through ``filterpy.kalman.ExtendedKalmanFilter``, for comparison.
-
-    filterpy's ``predict`` propagates x with the matrix F (x = F x); here, at every step, F is
-    set to ``F_jacobian(x)`` before ``predict`` and x is then replaced by ``f(x)`` at the old
-    state, so that both filters compute eqs. 4.30-4.31. (filterpy's ``predict_update``
-    evaluates H at the state before the prediction, so it is not used.)
-
-    Parameters
-    ----------
-    f, F_jacobian, h, H_jacobian, Q, R, x0, P0
-        As for :class:`ExtendedKalmanFilter`.
-    measurements : array_like, shape (n_steps, m)
-
-    Returns
-    -------
-    numpy.ndarray, shape (n_steps + 1, n)
-        The estimates, row 0 being x0.
-    """
-    from filterpy.kalman import ExtendedKalmanFilter as FilterpyEKF
-
-    ours = ExtendedKalmanFilter(f, F_jacobian, h, H_jacobian, Q, R, x0, P0)   # validates the input
-    z = as_float_array(measurements, "measurements")
-    n, m = ours.dim_x, ours.dim_z
-    if z.ndim != 2 or z.shape[1] != m:
-        raise ValueError(f"measurements must have shape (n_steps, {m}); got shape {z.shape}")
-    kf = FilterpyEKF(dim_x=n, dim_z=m)
-    kf.x = ours.x.reshape(n, 1).copy()
-    kf.P, kf.Q, kf.R = ours.P.copy(), ours.Q.copy(), ours.R.copy()
-    out = np.empty((z.shape[0] + 1, n))
-    out[0] = kf.x[:, 0]
-    for k, zk in enumerate(z, start=1):
-        x_old = kf.x[:, 0].copy()
-        kf.F = np.asarray(F_jacobian(x_old), dtype=float)
-        kf.predict()                                      # P = F P F^T + Q (and x = F x, replaced next)
-        kf.x = np.asarray(f(x_old), dtype=float).reshape(n, 1)
-        kf.update(zk.reshape(m, 1), lambda x: np.asarray(H_jacobian(x[:, 0]), dtype=float),
-                  lambda x: np.asarray(h(x[:, 0]), dtype=float).reshape(m, 1))
-        out[k] = kf.x[:, 0]
-    return out
 
 
 def observability_rank(F: ArrayLike, H: ArrayLike) -> int:
@@ -456,7 +368,7 @@ class BiasEKFModel:
         ref = ref.copy()
         ref.setflags(write=False)
         object.__setattr__(self, "reference_field", ref)
-        object.__setattr__(self, "measured_states", _state_indices(self.measured_states, "measured_states",
+        object.__setattr__(self, "measured_states", state_indices(self.measured_states, "measured_states",
                                                                     allow_empty=True))
 
     @property

@@ -1,9 +1,8 @@
-r"""The linear discrete Kalman filter (thesis §4.2, eqs. 4.7-4.25), its batched form, and its
-consistency tests (NEES, NIS).
+r"""The linear discrete Kalman filter (thesis §4.2, eqs. 4.7-4.25): its equations as plain
+functions, the filter object, its batched runs, and its consistency tests (NEES, NIS).
 
-Defined in the chapter "The Kalman filter" (``book/kalman.md``).
-
-The model, in the names of the equations (the thesis writes A for F)::
+Defined in the chapter "The Kalman filter" (``book/kalman.md``). The model, in the names of the
+equations (the thesis writes A for F)::
 
     x_k = F x_{k-1} + B u_{k-1} + w_{k-1},   w ~ N(0, Q)          (4.7, 4.9)
     z_k = H x_k + v_k,                         v ~ N(0, R)          (4.8, 4.10)
@@ -22,13 +21,12 @@ The thesis's short form P = (I - K H) P- (4.25) is equal in exact arithmetic whe
 optimal gain; in floating point it can lose symmetry and positive definiteness, which the Joseph
 form keeps (the chapter shows a case). :func:`short_form_update` is provided to show that.
 
-Symmetry: every filter here (:class:`KalmanFilter`, :func:`run_filter`, :func:`run_filter_batch`)
-replaces P by (P + P^T)/2 after each prediction and each update, as the EKF of
-``magcal_lite.ekf`` does, so the covariances it returns are symmetric bit for bit. The Joseph
-form alone keeps the asymmetry at rounding level (about 1e-16 of the largest entry); the
-symmetrisation removes even that, so that P can be handed to a Cholesky factorisation or an
-eigen-solver for symmetric matrices. The equation helpers :func:`joseph_update` and
-:func:`short_form_update` return their formulas as computed, not symmetrised.
+The equations are written once, in :func:`predict` and :func:`update` (as filterpy's
+``kalman_filter.predict``/``update``, over any leading axes); :class:`KalmanFilter`, the runs and
+the extended filters of ``magcal_lite.ekf`` all call them. Each replaces P by (P + P^T)/2 after
+the prediction and the update, so that the covariances are symmetric bit for bit (the Joseph form
+alone leaves rounding-level asymmetry, about 1e-16 of the largest entry); the equation helpers
+:func:`joseph_update` and :func:`short_form_update` return their formulas as computed.
 
 Telemetry gaps: a measurement ``z`` that holds any NaN is *skipped*: the state and covariance
 stay those of the prediction, the innovation is reported as NaN and the gain as zero. This is the
@@ -45,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import _kernels
+from magcal_lite._filter_checks import LinearModel, control_term, linear_model, observation_matrix, vector
 from magcal_lite._history import FilterRun
 from magcal_lite._validation import as_covariance, as_float_array, as_square_matrix
 from magcal_lite._consistency import ChiSquareBounds, chi2_mean_bounds, nees, nees_bounds, nis, nis_bounds
@@ -68,44 +67,6 @@ __all__ = [
     "nees_bounds",
     "nis_bounds",
 ]
-
-
-# --- input checks ---------------------------------------------------------------------------------
-
-def _observation(H: ArrayLike, n: int, name: str = "H") -> NDArray[np.float64]:
-    arr = as_float_array(H, name)
-    if arr.ndim != 2 or arr.shape[1] != n:
-        raise ValueError(f"{name} must have shape (m, {n}) to act on a state of length {n}; got {arr.shape}")
-    return arr
-
-
-def _vector(value: ArrayLike, name: str, size: int, *, allow_nan: bool = False) -> NDArray[np.float64]:
-    arr = as_float_array(value, name, allow_nan=allow_nan)
-    if arr.shape != (size,):
-        raise ValueError(f"{name} must have shape ({size},); got shape {arr.shape}")
-    return arr
-
-
-@dataclass(frozen=True)
-class _Model:
-    F: NDArray[np.float64]
-    H: NDArray[np.float64]
-    Q: NDArray[np.float64]
-    R: NDArray[np.float64]
-    B: NDArray[np.float64] | None
-
-
-def _model(F: ArrayLike, H: ArrayLike, Q: ArrayLike, R: ArrayLike, B: ArrayLike | None) -> _Model:
-    F = as_square_matrix(F, "F")
-    n = F.shape[0]
-    H = _observation(H, n)
-    Q = as_covariance(Q, "Q", n, definite=False)
-    R = as_covariance(R, "R", H.shape[0], definite=True)
-    if B is not None:
-        B = as_float_array(B, "B")
-        if B.ndim != 2 or B.shape[0] != n:
-            raise ValueError(f"B must have shape ({n}, l) to act on the state; got {B.shape}")
-    return _Model(F, H, Q, R, B)
 
 
 # --- the equations, on arrays with any leading (trial) dimensions -------------------------------
@@ -279,7 +240,7 @@ def update(x: ArrayLike, P: ArrayLike, z: ArrayLike, H: ArrayLike, R: ArrayLike)
     """
     x, P = _stack(x, P)
     n = x.shape[-1]
-    H = _observation(H, n)
+    H = observation_matrix(H, n)
     R = as_covariance(R, "R", H.shape[0], definite=True)
     z = as_float_array(z, "z", allow_nan=True)
     if z.shape != x.shape[:-1] + (H.shape[0],):
@@ -349,8 +310,8 @@ class KalmanFilter:
 
     def __init__(self, F: ArrayLike, H: ArrayLike, Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike,
                  B: ArrayLike | None = None) -> None:
-        self._model = _model(F, H, Q, R, B)
-        self.x = _vector(x0, "x0", self.dim_x)
+        self._model = linear_model(F, H, Q, R, B)
+        self.x = vector(x0, "x0", self.dim_x)
         self.P = initial_covariance(P0, self.dim_x).copy()
         self.y: NDArray[np.float64] | None = None
         self.S: NDArray[np.float64] | None = None
@@ -389,7 +350,7 @@ class KalmanFilter:
 
     def predict(self, u: ArrayLike | None = None) -> None:
         """Time update: x- = F x + B u (4.21), P- = F P F^T + Q (4.22)."""
-        Bu = _control(self._model.B, u)
+        Bu = control_term(self._model.B, u)
         self.x, self.P = _predict(self.x, self.P, self._model.F, self._model.Q, Bu)
 
     def update(self, z: ArrayLike) -> bool:
@@ -398,20 +359,9 @@ class KalmanFilter:
         A ``z`` holding any NaN (a telemetry gap) is skipped: ``x`` and ``P`` are kept, ``y``
         and ``nis`` become NaN and ``K`` zero, and the method returns False.
         """
-        z = _vector(z, "z", self.dim_z, allow_nan=True)
+        z = vector(z, "z", self.dim_z, allow_nan=True)
         self.x, self.P, self.y, self.S, self.K, self.nis = _update(self.x, self.P, z, self._model.H, self._model.R)
         return not np.isnan(z).any()
-
-
-def _control(B: NDArray[np.float64] | None, u: ArrayLike | None) -> NDArray[np.float64] | None:
-    if u is None:
-        return None
-    if B is None:
-        raise ValueError("u was given but the filter has no control matrix B")
-    u = as_float_array(u, "u")
-    if u.shape[-1:] != (B.shape[1],):
-        raise ValueError(f"u must have shape (..., {B.shape[1]}) to match B {B.shape}; got {u.shape}")
-    return u @ B.T
 
 
 # --- runs over whole sequences --------------------------------------------------------------------
@@ -455,7 +405,7 @@ def run_filter_batch(F: ArrayLike, H: ArrayLike, Q: ArrayLike, R: ArrayLike, x0:
     and only the states are propagated per trial; the result's ``P``, ``P_prior`` and ``S`` are
     then read-only broadcast views. Otherwise every trial carries its own covariance.
     """
-    model = _model(F, H, Q, R, B)
+    model = linear_model(F, H, Q, R, B)
     n, m = model.F.shape[0], model.H.shape[0]
     z = as_float_array(zs, "zs", allow_nan=True)
     if z.ndim != 3 or z.shape[-1] != m:
@@ -495,7 +445,7 @@ def run_filter_batch(F: ArrayLike, H: ArrayLike, Q: ArrayLike, R: ArrayLike, x0:
     return FilterRun(updated=~skip, **out)
 
 
-def _run_shared_covariance(model: _Model, x: NDArray[np.float64], P0: NDArray[np.float64], z: NDArray[np.float64],
+def _run_shared_covariance(model: LinearModel, x: NDArray[np.float64], P0: NDArray[np.float64], z: NDArray[np.float64],
                            Bu: NDArray[np.float64] | None, skip: NDArray[np.bool_]) -> FilterRun:
     """All trials share P0 and their gaps: P, S and K do not depend on the data, so they are
     computed once per step and only the states are propagated per trial. The covariance arrays
@@ -535,18 +485,13 @@ def run_filter(F: ArrayLike, H: ArrayLike, Q: ArrayLike, R: ArrayLike, x0: Array
     arrays have leading dimension (steps,). NaN rows of ``zs`` are skipped updates. ``backend``
     as for :func:`run_filter_batch`.
     """
-    z = as_float_array(zs, "zs", allow_nan=True)
-    if z.ndim != 2:
-        raise ValueError(f"zs must have shape (steps, m); got {z.shape}")
-    x0 = as_float_array(x0, "x0")
-    if x0.ndim != 1:
-        raise ValueError(f"x0 must have shape (n,); got {x0.shape}")
-    P0 = as_float_array(P0, "P0")
-    if P0.ndim != 2:
-        raise ValueError(f"P0 must have shape (n, n); got {P0.shape}")
-    if us is not None:
-        us = as_float_array(us, "us")
-        if us.ndim != 2:
-            raise ValueError(f"us must have shape (steps, l); got {us.shape}")
+    given = {}
+    for name, value, ndim, shape in (("zs", zs, 2, "(steps, m)"), ("x0", x0, 1, "(n,)"), ("P0", P0, 2, "(n, n)"),
+                                     ("us", us, 2, "(steps, l)")):
+        arr = None if value is None else as_float_array(value, name, allow_nan=name == "zs")
+        if arr is not None and arr.ndim != ndim:
+            raise ValueError(f"{name} must have shape {shape}; got {arr.shape}")
+        given[name] = arr
+    z, x0, P0, us = given["zs"], given["x0"], given["P0"], given["us"]
     run = run_filter_batch(F, H, Q, R, x0, P0, z[None], us, B, backend=backend)
     return FilterRun(**{name: getattr(run, name)[0] for name in ("x", "P", "x_prior", "P_prior", "y", "S", "nis", "updated")})

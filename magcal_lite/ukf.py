@@ -34,13 +34,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import kalman
 from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar
-from magcal_lite._history import check_run_inputs, record_run
+from magcal_lite._filter_checks import Function, check_callable, check_run_inputs, model_result
+from magcal_lite._filterpy_runs import FilterpyRun
+from magcal_lite._filterpy_runs import ukf_filterpy_run as filterpy_run
+from magcal_lite._history import record_run
 
 __all__ = ["SigmaPointWeights", "merwe_weights", "sigma_points", "unscented_transform", "CovarianceError",
            "UnscentedFilterBase", "UnscentedKalmanFilter", "BatchUnscentedKalmanFilter", "run_filter", "FilterpyRun",
            "filterpy_run"]
 
-Function = Callable[[NDArray[np.float64]], ArrayLike]
 
 
 # --- the sigma points and their weights ------------------------------------------------------------
@@ -249,25 +251,12 @@ def _inverse(S: NDArray[np.float64], step: int) -> NDArray[np.float64]:
     return np.linalg.inv(S)
 
 
-def _callable(fn: object, name: str) -> Function:
-    if not callable(fn):
-        raise TypeError(f"{name} must be a function of the state vector; got {type(fn).__name__}")
-    return fn  # type: ignore[return-value]
-
-
-def _shaped(value: ArrayLike, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
-    arr = as_float_array(value, f"{name}(x)")
-    if arr.shape != shape:
-        raise ValueError(f"{name}(x) must return shape {shape}; got shape {arr.shape}")
-    return arr
-
-
 def _each(fn: Function, X: NDArray[np.float64], name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
     """fn applied to each sigma point (rows of X), stacked; shapes and values checked once."""
     out = [np.asarray(fn(x), dtype=float) for x in X]
     if any(o.shape != shape for o in out):
         raise ValueError(f"{name}(x) must return shape {shape}; got shape {next(o.shape for o in out if o.shape != shape)}")
-    return _shaped(np.stack(out), name, (len(out),) + shape)
+    return model_result(np.stack(out), name, (len(out),) + shape)
 
 
 
@@ -287,7 +276,7 @@ class UnscentedFilterBase:
 
     def _setup(self, f: object, h: object, Q: ArrayLike, R: ArrayLike, x: NDArray[np.float64], P0: ArrayLike,
                alpha: float, beta: float, kappa: float, lead: tuple[int, ...]) -> None:
-        self.f, self.h = _callable(f, "f"), _callable(h, "h")
+        self.f, self.h = check_callable(f, "f"), check_callable(h, "h")
         n = x.shape[-1]
         self.Q = as_covariance(Q, "Q", n, definite=False)
         self.R = as_covariance(R, "R", definite=True)
@@ -343,7 +332,7 @@ class UnscentedFilterBase:
             self.K, self.nis = np.zeros(lead + (n, m)), (np.full(lead, np.nan) if lead else float("nan"))
             return False
         RR = self.R if R is None else _noise_covariance(R, m, lead)
-        hh = self.h if h is None else _callable(h, "h")
+        hh = self.h if h is None else check_callable(h, "h")
         U = self._sqrt("P- (the predicted covariance)")
         self.x, self.P, U, self.y, self.S, self.K, nis = _update(self.x, self.P, U, zz, self.weights,
                                                                  lambda X: self._apply_h(X, hh), RR, self.step)
@@ -418,10 +407,10 @@ class BatchUnscentedKalmanFilter(UnscentedFilterBase):
         return self.x.shape[0]
 
     def _apply_f(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
-        return _shaped(self.f(X), "f", X.shape)
+        return model_result(self.f(X), "f", X.shape)
 
     def _apply_h(self, X: NDArray[np.float64], h: Function) -> NDArray[np.float64]:
-        return _shaped(h(X), "h", X.shape[:2] + (self.dim_z,))
+        return model_result(h(X), "h", X.shape[:2] + (self.dim_z,))
 
 
 def run_filter(kf: UnscentedKalmanFilter | BatchUnscentedKalmanFilter, measurements: ArrayLike,
@@ -442,40 +431,3 @@ def run_filter(kf: UnscentedKalmanFilter | BatchUnscentedKalmanFilter, measureme
         return kf.update(z_k, h=measurement_model(k) if measurement_model is not None else None)
 
     return record_run(kf, z, truth, step)
-
-
-@dataclass(frozen=True)
-class FilterpyRun:
-    """States ``x`` (n_steps + 1, n) and covariances ``P`` (n_steps + 1, n, n) of a filterpy run."""
-
-    x: NDArray[np.float64]
-    P: NDArray[np.float64]
-
-
-def filterpy_run(f: Function, h: Function, Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike,
-                 measurements: ArrayLike, *, alpha: float = 1e-3, beta: float = 2.0,
-                 kappa: float = 0.0) -> FilterpyRun:
-    """The same filter through filterpy 2.0.0's ``UnscentedKalmanFilter`` and ``MerweScaledSigmaPoints``.
-
-    filterpy's model functions take ``(x, dt)`` and ``x``; ``f`` is wrapped accordingly, with dt = 1
-    (unused). Steps whose measurement holds NaN are passed as ``None``, which filterpy skips.
-    """
-    from filterpy.kalman import MerweScaledSigmaPoints
-    from filterpy.kalman import UnscentedKalmanFilter as FilterpyUKF
-
-    ours = UnscentedKalmanFilter(f, h, Q, R, x0, P0, alpha=alpha, beta=beta, kappa=kappa)   # validates
-    z = as_float_array(measurements, "measurements", allow_nan=True)
-    n, m = ours.dim_x, ours.dim_z
-    if z.ndim != 2 or z.shape[1] != m:
-        raise ValueError(f"measurements must have shape (n_steps, {m}); got shape {z.shape}")
-    points = MerweScaledSigmaPoints(n, alpha=alpha, beta=beta, kappa=kappa)
-    kf = FilterpyUKF(dim_x=n, dim_z=m, dt=1.0, hx=lambda x: np.asarray(h(x), dtype=float),
-                     fx=lambda x, dt: np.asarray(f(x), dtype=float), points=points)
-    kf.x, kf.P, kf.Q, kf.R = ours.x.copy(), ours.P.copy(), ours.Q.copy(), ours.R.copy()
-    xs, Ps = np.empty((z.shape[0] + 1, n)), np.empty((z.shape[0] + 1, n, n))
-    xs[0], Ps[0] = kf.x, kf.P
-    for k, zk in enumerate(z, start=1):
-        kf.predict()
-        kf.update(None if np.isnan(zk).any() else zk)
-        xs[k], Ps[k] = kf.x, kf.P
-    return FilterpyRun(x=xs, P=Ps)

@@ -1,0 +1,128 @@
+"""Input checks of the filters (``magcal_lite.kalman``, ``ekf``, ``ukf``): their models, their
+functions' results and their runs' measurements, each failing with a message that names the
+argument and the shape expected."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from magcal_lite._validation import as_covariance, as_float_array, as_square_matrix
+
+Function = Callable[[NDArray[np.float64]], ArrayLike]
+
+
+def observation_matrix(H: ArrayLike, n: int, name: str = "H") -> NDArray[np.float64]:
+    arr = as_float_array(H, name)
+    if arr.ndim != 2 or arr.shape[1] != n:
+        raise ValueError(f"{name} must have shape (m, {n}) to act on a state of length {n}; got {arr.shape}")
+    return arr
+
+
+def vector(value: ArrayLike, name: str, size: int, *, allow_nan: bool = False) -> NDArray[np.float64]:
+    arr = as_float_array(value, name, allow_nan=allow_nan)
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},); got shape {arr.shape}")
+    return arr
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    F: NDArray[np.float64]
+    H: NDArray[np.float64]
+    Q: NDArray[np.float64]
+    R: NDArray[np.float64]
+    B: NDArray[np.float64] | None
+
+
+def linear_model(F: ArrayLike, H: ArrayLike, Q: ArrayLike, R: ArrayLike, B: ArrayLike | None) -> LinearModel:
+    F = as_square_matrix(F, "F")
+    n = F.shape[0]
+    H = observation_matrix(H, n)
+    Q = as_covariance(Q, "Q", n, definite=False)
+    R = as_covariance(R, "R", H.shape[0], definite=True)
+    if B is not None:
+        B = as_float_array(B, "B")
+        if B.ndim != 2 or B.shape[0] != n:
+            raise ValueError(f"B must have shape ({n}, l) to act on the state; got {B.shape}")
+    return LinearModel(F, H, Q, R, B)
+
+
+def control_term(B: NDArray[np.float64] | None, u: ArrayLike | None) -> NDArray[np.float64] | None:
+    if u is None:
+        return None
+    if B is None:
+        raise ValueError("u was given but the filter has no control matrix B")
+    u = as_float_array(u, "u")
+    if u.shape[-1:] != (B.shape[1],):
+        raise ValueError(f"u must have shape (..., {B.shape[1]}) to match B {B.shape}; got {u.shape}")
+    return u @ B.T
+
+
+def check_callable(fn: object, name: str) -> Function:
+    if not callable(fn):
+        raise TypeError(f"{name} must be a function of the state vector; got {type(fn).__name__}")
+    return fn  # type: ignore[return-value]
+
+
+def state_indices(value: object, name: str, *, allow_empty: bool) -> tuple[int, ...]:
+    """Distinct attitude-state indices 0-5 from a sequence or a 1-D integer array."""
+    if isinstance(value, np.ndarray):
+        if value.ndim != 1 or not (value.size == 0 or np.issubdtype(value.dtype, np.integer)):
+            raise ValueError(f"{name} must be a 1-D sequence of integer state indices 0-5; got an array of"
+                             f" dtype {value.dtype} and shape {value.shape}")
+        value = value.tolist()
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise TypeError(f"{name} must be a sequence of state indices 0-5, e.g. (3, 4, 5); got {type(value).__name__}")
+    idx = tuple(value)
+    if any(isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < 6 for i in idx):
+        raise ValueError(f"{name} must hold state indices 0-5 (phi, theta, psi, omega_x, omega_y, omega_z); got {value!r}")
+    if len(set(idx)) != len(idx):
+        raise ValueError(f"{name} must hold distinct state indices; got {value!r}")
+    if not idx and not allow_empty:
+        raise ValueError(f"{name} must name at least one state; got {value!r}")
+    return tuple(int(i) for i in idx)
+
+
+def check_roll_index(value: object, n: int) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value < n:
+        raise ValueError(f"roll_index must be None or a state index 0 ... {n - 1}; got {value!r}")
+    return int(value)
+
+
+def model_functions(f: object, F_jacobian: object, h: object, H_jacobian: object) -> tuple[Function, ...]:
+    """The four model functions of an EKF, each checked to be callable."""
+    return tuple(check_callable(fn, name) for fn, name in
+                 ((f, "f"), (F_jacobian, "F_jacobian"), (h, "h"), (H_jacobian, "H_jacobian")))
+
+
+def model_result(value: ArrayLike, name: str, *shapes: tuple[int, ...]) -> NDArray[np.float64]:
+    """``value``, the result of the model function ``name``, as an array of one of ``shapes``."""
+    arr = as_float_array(value, f"{name}(x)")
+    if arr.shape not in shapes:
+        raise ValueError(f"{name}(x) must return shape {' or '.join(map(str, shapes))}; got shape {arr.shape}")
+    return arr
+
+
+def check_run_inputs(measurements: ArrayLike, truth: ArrayLike | None, measurement_model: object,
+                     lead: tuple[int, ...], n: int, m: int, returns: str
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """The inputs of a filter run (this module's and the UKF's), checked: ``measurements`` of shape
+    ``lead + (n_steps, m)`` (NaN allowed: a skipped update), ``truth`` of ``lead + (n_steps + 1, n)``
+    or None, ``measurement_model`` a function of the step returning ``returns``, or None."""
+    z = as_float_array(measurements, "measurements", allow_nan=True)
+    if z.ndim != len(lead) + 2 or z.shape[:len(lead)] != lead or z.shape[-1] != m:
+        raise ValueError(f"measurements must have shape {lead + ('n_steps', m)}; got shape {z.shape}")
+    n_steps = z.shape[-2]
+    if truth is not None:
+        truth = as_float_array(truth, "truth")
+        if truth.shape != lead + (n_steps + 1, n):
+            raise ValueError(f"truth must have shape {lead + (n_steps + 1, n)}; got shape {truth.shape}")
+    if measurement_model is not None and not callable(measurement_model):
+        raise TypeError(f"measurement_model must be a function of the step k returning {returns}")
+    return z, truth
