@@ -333,7 +333,7 @@ def calibrate_realtime(measured: ArrayLike, reference_norm: ArrayLike, noise_std
     gaps = np.isnan(m).any(axis=-1)
     m_safe = np.where(gaps[..., None], 0.0, m)                  # h must stay finite on skipped rows
     z = np.where(gaps, np.nan, np.sum(m_safe * m_safe, axis=-1) - np.broadcast_to(H, (N, n_steps)) ** 2)
-    truth_steps = None if xt is None else np.broadcast_to(xt, (N, n_steps + 1, p))
+    truth_steps = None if xt is None else np.broadcast_to(np.expand_dims(xt, -2), (N, n_steps + 1, p))
 
     def step(k: int, z_k: NDArray[np.float64]) -> bool:
         calibration_step(kf, z_k[:, 0], m_safe[:, k - 1], s)

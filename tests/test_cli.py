@@ -192,3 +192,17 @@ def test_json_and_printout_hold_the_right_numbers(tmp_path):
             mean, sd, se = (float(v) for v in rows[(m, c)][:3])
             assert mean == pytest.approx(block[m]["mean"][i], abs=6e-6) and sd == pytest.approx(block[m]["sd"][i], abs=6e-6)
             assert se == pytest.approx(block[m]["se"][i], abs=6e-6)
+
+
+def test_the_plumbing_lives_in_cli_and_stays_importable_from_comparison():
+    from magcal_lite import cli, comparison, estimation
+
+    for name in cli.__all__:
+        assert getattr(comparison, name) is getattr(cli, name)
+    for name in estimation.__all__:
+        assert getattr(comparison, name) is getattr(estimation, name)
+    from magcal_lite.comparison import compare, dumps
+
+    assert compare is cli.compare and dumps is cli.dumps
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        comparison.nothing

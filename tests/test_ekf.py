@@ -5,6 +5,7 @@ import pytest
 from filterpy.kalman import KalmanFilter as FilterpyKF
 
 from magcal_lite import attitude, field, kalman
+from magcal_lite import constants as C
 from magcal_lite.ekf import (
     BatchExtendedKalmanFilter,
     BiasEKFModel,
@@ -24,7 +25,7 @@ def _thesis_filter_args(rates_only=False, params=P_):
     H = I6[3:] if rates_only else I6
     R = R_RAD[3:, 3:] if rates_only else R_RAD
     return (lambda x: attitude.step(x, params), lambda x: attitude.jacobian(x, params),
-            lambda x: x @ H.T, lambda x: H, 0.001 * I6, R, np.array(params.initial_state), 10 * I6)
+            lambda x: x @ H.T, lambda x: H, C.EKF_Q_SCALE * I6, R, np.array(params.initial_state), C.EKF_P0_SCALE * I6)
 
 
 @pytest.fixture(scope="module")
@@ -358,3 +359,88 @@ def test_stacked_spd_solve_matches_numpy():
     S = A @ np.swapaxes(A, 1, 2) + 1e-3 * np.eye(6)
     B = rng.normal(size=(50, 6, 7))
     np.testing.assert_allclose(_solve(S, B), np.linalg.solve(S, B), rtol=1e-9, atol=1e-9)
+
+
+# --- one API for the linear and the extended filter ------------------------------------------------
+
+def _linear_pair():
+    F = np.array([[1.0, 0.1], [0.0, 1.0]])
+    H = np.array([[1.0, 0.0]])
+    args = (0.01 * np.eye(2), np.array([[0.5]]), np.array([0.0, 1.0]), 2.0 * np.eye(2))
+    return (kalman.KalmanFilter(F, H, *args),
+            ExtendedKalmanFilter(lambda x: F @ x, lambda x: F, lambda x: H @ x, lambda x: H, *args))
+
+
+def test_linear_and_extended_filters_share_methods_attributes_and_returns():
+    linear, extended = _linear_pair()
+    for kf in (linear, extended):
+        assert kf.y is None and kf.S is None and kf.K is None and kf.nis is None
+        assert (kf.dim_x, kf.dim_z) == (2, 1)
+    for z in ([0.3], [np.nan], [0.1]):
+        linear.predict()
+        extended.predict()
+        applied = linear.update(z)
+        assert extended.update(z) is applied is (not np.isnan(z[0]))
+        for name in ("x", "P", "y", "S", "K", "nis"):
+            np.testing.assert_array_equal(getattr(extended, name), getattr(linear, name), err_msg=name)
+    assert np.isnan(linear.nis) == (not applied)
+
+
+def test_batch_update_returns_whether_any_trial_was_updated():
+    kf = thesis_filter(n_trials=2)
+    kf.predict()
+    assert kf.update(np.full((2, 6), np.nan)) is False
+    kf.predict()
+    assert kf.update(np.vstack([np.full(6, np.nan), kf.x[1]])) is True
+    assert np.isnan(kf.nis[0]) and np.isfinite(kf.nis[1])
+
+
+@pytest.mark.parametrize("P0", [np.diag([1.0, 0.0]), np.zeros((2, 2))])
+def test_every_filter_rejects_a_semi_definite_p0_by_the_same_rule(P0):
+    F, H = np.eye(2), np.eye(2)[:1]
+    makers = [lambda: kalman.KalmanFilter(F, H, np.eye(2), np.eye(1), np.zeros(2), P0),
+              lambda: kalman.run_filter(F, H, np.eye(2), np.eye(1), np.zeros(2), P0, np.zeros((3, 1))),
+              lambda: ExtendedKalmanFilter(lambda x: x, lambda x: F, lambda x: x[:1], lambda x: H, np.eye(2), np.eye(1),
+                                           np.zeros(2), P0),
+              lambda: BatchExtendedKalmanFilter(lambda x: x, lambda x: F, lambda x: x[:, :1], lambda x: H, np.eye(2),
+                                                np.eye(1), np.zeros((3, 2)), P0)]
+    for make in makers:
+        with pytest.raises(ValueError, match="P0 must be positive definite"):
+            make()
+
+
+def test_every_run_returns_the_one_history_type(trajectory):
+    from magcal_lite import ekf
+
+    assert ekf.FilterHistory is kalman.FilterRun
+    hist = run_filter(thesis_filter(), trajectory.measurements[1:], truth=trajectory.states)
+    assert isinstance(hist, kalman.FilterRun) and hist.updated.all() and hist.P is None
+    linear, _ = _linear_pair()
+    run = kalman.run_filter(linear.F, linear.H, linear.Q, linear.R, linear.x, linear.P, np.zeros((4, 1)))
+    assert isinstance(run, kalman.FilterRun) and run.nees is None
+    np.testing.assert_array_equal(run.P_diag, np.diagonal(run.P, axis1=-2, axis2=-1))
+
+
+# --- the one nine-state bias filter ----------------------------------------------------------------
+
+def test_bias_filter_is_the_constructions_it_replaced():
+    from magcal_lite.ekf import bias_filter
+
+    model = BiasEKFModel(P_, np.ones((11, 3)), measured_states=(3, 4, 5))
+    kf = bias_filter(model, 0.01, 4, sigma_unit="rad", p0_diag=[10.0] * 9, q_state=[1e-8] * 3 + [1e-12] * 3,
+                     q_bias=1e-6)
+    np.testing.assert_array_equal(kf.Q, np.diag([1e-8] * 3 + [1e-12] * 3 + [1e-6] * 3))
+    np.testing.assert_array_equal(kf.R, np.diag(list(attitude.thesis_measurement_std("rad")[3:] ** 2) + [1e-4] * 3))
+    np.testing.assert_array_equal(kf.P, np.broadcast_to(10.0 * np.eye(9), (4, 9, 9)))
+    np.testing.assert_array_equal(kf.x, np.tile(list(P_.initial_state) + [0.0] * 3, (4, 1)))
+    assert kf.roll_index == 0
+    default = bias_filter(model, 0.01, 2)
+    np.testing.assert_array_equal(default.P[0], np.diag(C.BIAS_EKF_P0_DIAG))
+    np.testing.assert_array_equal(default.Q, np.diag([C.EKF_Q_SCALE] * 6 + [0.0] * 3))
+    np.testing.assert_array_equal(default.R[:3, :3], np.diag(attitude.thesis_measurement_std("deg")[3:] ** 2))
+    with pytest.raises(TypeError, match="BiasEKFModel"):
+        bias_filter("model", 0.01, 2)
+    with pytest.raises(ValueError, match="nine positive variances"):
+        bias_filter(model, 0.01, 2, p0_diag=[1.0] * 8)
+    with pytest.raises(ValueError, match="q_state"):
+        bias_filter(model, 0.01, 2, q_state=-1.0)

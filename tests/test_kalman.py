@@ -15,6 +15,8 @@ from scipy.stats import chi2
 
 from magcal_lite.kalman import (
     KalmanFilter,
+    predict,
+    update,
     chi2_mean_bounds,
     joseph_update,
     kalman_gain,
@@ -50,6 +52,38 @@ def _cv_model():
 
 
 # --- the equations --------------------------------------------------------------------------------
+
+def test_plain_functions_are_the_filter_cycle_and_broadcast_over_trials():
+    rng = np.random.default_rng(12)
+    model = _random_model(rng)
+    F, H, Q, R, B = (model[k] for k in "FHQRB")
+    x0, P0 = rng.normal(size=4), _spd(rng, 4)
+    kf = KalmanFilter(F, H, Q, R, x0, P0, B=B)
+    xs, Ps = np.stack([x0, x0 + 1.0]), np.stack([P0, 2 * P0])
+    for z in (rng.normal(size=2), np.array([np.nan, 1.0]), rng.normal(size=2)):
+        u = rng.normal(size=1)
+        x1, P1 = predict(kf.x, kf.P, F, Q, Bu=B @ u)           # one trial: the filter's very numbers
+        kf.predict(u)
+        np.testing.assert_array_equal(x1, kf.x)
+        np.testing.assert_array_equal(P1, kf.P)
+        xs, Ps = predict(xs, Ps, F, Q, Bu=B @ u)               # a stack: the same to rounding
+        applied = kf.update(z)
+        one = update(x1, P1, z, H, R)
+        out = update(xs, Ps, np.stack([z, z]), H, R)
+        np.testing.assert_array_equal(out.applied, [applied, applied])
+        for name in ("x", "P", "y", "S", "K", "nis"):
+            np.testing.assert_array_equal(getattr(one, name), getattr(kf, name), err_msg=name)
+            np.testing.assert_allclose(getattr(out, name)[0], getattr(kf, name), rtol=1e-12, atol=1e-14, err_msg=name)
+        xs, Ps = out.x, out.P
+    with pytest.raises(ValueError, match="same leading axes"):
+        predict(np.zeros((2, 4)), np.eye(4), F, Q)
+    with pytest.raises(ValueError, match=r"z must have shape \(2, 2\)"):
+        update(xs, Ps, np.zeros(2), H, R)
+    with pytest.raises(ValueError, match="R must be positive definite"):
+        update(xs, Ps, np.zeros((2, 2)), H, np.zeros((2, 2)))
+    with pytest.raises(ValueError, match=r"Bu must have shape \(\.\.\., 4\)"):
+        predict(xs, Ps, F, Q, Bu=np.zeros(3))
+
 
 def test_scalar_update_by_hand():
     kf = KalmanFilter([[1.0]], [[1.0]], [[0.5]], [[2.0]], [1.0], [[1.5]])

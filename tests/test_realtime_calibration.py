@@ -268,3 +268,15 @@ def test_the_comparison_harness_runs_the_realtime_calibration_on_its_trials():
         with pytest.raises(TypeError, match=f"takes the filter options .*; got {next(iter(wrong))}"):
             comparison.realtime_bias(data, n_trials=1, **wrong)
 
+
+
+def test_a_truth_per_trial_gives_each_trial_its_own_nees(tumbling):
+    rng = np.random.default_rng(8)
+    m = tumbling["clean"][:100] + rng.normal(0.0, SIGMA, size=(3, 100, 3))
+    H = tumbling["H"][:100]
+    common = rtc.calibrate_realtime(m, H, SIGMA, parameters="bias", method="ekf", truth=THETA[:3])
+    per_trial = rtc.calibrate_realtime(m, H, SIGMA, parameters="bias", method="ekf",
+                                       truth=np.stack([THETA[:3], THETA[:3], THETA[:3] + 10.0]))
+    assert per_trial.nees.shape == (3, 101)
+    np.testing.assert_array_equal(per_trial.nees[:2], common.nees[:2])
+    assert not np.allclose(per_trial.nees[2], common.nees[2])
