@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from magcal_lite import constants as C
 from magcal_lite._filter_checks import Function
 from magcal_lite._validation import as_float_array
 
@@ -67,8 +68,8 @@ class FilterpyRun:
 
 
 def ukf_filterpy_run(f: Function, h: Function, Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike,
-                 measurements: ArrayLike, *, alpha: float = 1e-3, beta: float = 2.0,
-                 kappa: float = 0.0) -> FilterpyRun:
+                 measurements: ArrayLike, *, alpha: float = C.UKF_ALPHA, beta: float = C.UKF_BETA,
+                 kappa: float = C.UKF_KAPPA) -> FilterpyRun:
     """The same filter through filterpy 2.0.0's ``UnscentedKalmanFilter`` and ``MerweScaledSigmaPoints``.
 
     filterpy's model functions take ``(x, dt)`` and ``x``; ``f`` is wrapped accordingly, with dt = 1

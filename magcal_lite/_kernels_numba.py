@@ -16,11 +16,10 @@ import math
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
-from numba.extending import NativeValue, intrinsic, register_model, typeof_impl, unbox
 from numba.core.datamodel import models
+from numba.extending import NativeValue, intrinsic, register_model, typeof_impl, unbox
 
 from magcal_lite._kernel_source import StepSource
-
 
 
 def _cache_writable() -> bool:

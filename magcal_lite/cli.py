@@ -19,7 +19,14 @@ from magcal_lite import __version__, ann_calibration, attitude
 from magcal_lite import constants as C
 from magcal_lite._validation import as_count, check_choice
 from magcal_lite.comparison import AnnTableResult, Progress, TableResult, run_ann_table, run_estimation_table
-from magcal_lite.estimation import _MEASURED, NOISE_METHODS, TABLE_NOISE_G, TABLES, EstimationSetup, thesis_noise_estimate
+from magcal_lite.estimation import (
+    _MEASURED,
+    NOISE_METHODS,
+    TABLE_NOISE_G,
+    TABLES,
+    EstimationSetup,
+    thesis_noise_estimate,
+)
 
 __all__ = ["setup_record", "to_json", "ComparisonRun", "compare", "total_work", "memory_estimate", "dumps"]
 

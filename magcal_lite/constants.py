@@ -113,6 +113,18 @@ BIAS_EKF_P0_DIAG: tuple[float, ...] = (EKF_P0_SCALE,) * 6 + (BIAS_P0_STD_G**2,) 
 #: 1e-3 rad/s on the rates, BIAS_P0_STD_G on the bias (the EKF chapter's "informed P0").
 INFORMED_P0_STD: tuple[float, ...] = (0.1,) * 3 + (1e-3,) * 3 + (BIAS_P0_STD_G,) * 3
 
+#: The unscented filters' sigma-point parameters alpha, beta, kappa by default: Wan and van der
+#: Merwe's scaled points as filterpy's ``MerweScaledSigmaPoints`` is usually set (not from the thesis).
+UKF_ALPHA: float = 1e-3
+UKF_BETA: float = 2.0
+UKF_KAPPA: float = 0.0
+
+#: The real-time calibration's default prior (not from the thesis): standard deviations of
+#: REALTIME_P0_BIAS_FRACTION of the mean reference magnitude on each bias component and
+#: REALTIME_P0_D_STD on each entry of D (dimensionless).
+REALTIME_P0_BIAS_FRACTION: float = 0.1
+REALTIME_P0_D_STD: float = 0.05
+
 #: Gyro (attitude) error of Table 5.3: 0.0289 randn, degrees as printed.
 TABLE_5_3_ATTITUDE_NOISE_DEG: float = 0.0289
 

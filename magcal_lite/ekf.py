@@ -34,11 +34,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import _kernels, attitude, kalman
 from magcal_lite import constants as C
-from magcal_lite._filter_checks import Function, check_roll_index, check_run_inputs, model_functions, model_result, state_indices
+from magcal_lite._filter_checks import (
+    Function,
+    check_roll_index,
+    check_run_inputs,
+    model_functions,
+    model_result,
+    state_indices,
+)
 from magcal_lite._filterpy_runs import ekf_filterpy_run as filterpy_run
 from magcal_lite._history import record_run
 from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar
-
 
 __all__ = [
     "ExtendedKalmanFilter",

@@ -43,10 +43,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import _kernels
+from magcal_lite._consistency import ChiSquareBounds, chi2_mean_bounds, nees, nees_bounds, nis, nis_bounds
 from magcal_lite._filter_checks import LinearModel, control_term, linear_model, observation_matrix, vector
 from magcal_lite._history import FilterRun
 from magcal_lite._validation import as_covariance, as_float_array, as_square_matrix
-from magcal_lite._consistency import ChiSquareBounds, chi2_mean_bounds, nees, nees_bounds, nis, nis_bounds
 
 __all__ = [
     "predict",

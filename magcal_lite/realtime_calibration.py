@@ -39,9 +39,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from magcal_lite import constants as C
 from magcal_lite import ekf, kalman, lsq, ukf
-from magcal_lite._validation import as_covariance, as_float_array, as_scalar, check_choice
 from magcal_lite._history import record_run
+from magcal_lite._validation import as_covariance, as_float_array, as_scalar, check_choice
 
 __all__ = [
     "PARAMETERS",
@@ -187,15 +188,16 @@ def _prior(parameters: str, x0: ArrayLike | None, P0: ArrayLike | None, Q: Array
     if x.shape[-1:] != (p,) or x.ndim > 2:
         raise ValueError(f"x0 must have shape ({p},) or (N, {p}) for parameters={parameters!r}; got {x.shape}")
     if P0 is None:
-        P = np.diag([(0.1 * float(np.mean(reference_norm))) ** 2] * 3 + [0.05**2] * (p - 3))
+        P = np.diag([(C.REALTIME_P0_BIAS_FRACTION * float(np.mean(reference_norm))) ** 2] * 3
+                    + [C.REALTIME_P0_D_STD**2] * (p - 3))
     else:
         P = kalman.initial_covariance(P0, p)
     QQ = np.zeros((p, p)) if Q is None else as_covariance(Q, "Q", p, definite=False)
     return x, P, QQ
 
 
-def realtime_filter(method: str, x0: ArrayLike, P0: ArrayLike, Q: ArrayLike | None = None, *, alpha: float = 1e-3,
-                    beta: float = 2.0, kappa: float = 0.0) -> ukf.BatchUnscentedKalmanFilter | ekf.BatchExtendedKalmanFilter:
+def realtime_filter(method: str, x0: ArrayLike, P0: ArrayLike, Q: ArrayLike | None = None, *, alpha: float = C.UKF_ALPHA,
+                    beta: float = C.UKF_BETA, kappa: float = C.UKF_KAPPA) -> ukf.BatchUnscentedKalmanFilter | ekf.BatchExtendedKalmanFilter:
     """The calibration filter of N trials, ``method`` "ukf" or "ekf", at its prior.
 
     ``x0`` (N, p) and ``P0`` (p, p), p = 9 or 3. The state is constant (f = identity, F = I, Q = 0
@@ -274,8 +276,8 @@ class RealtimeCalibrationRun:
 
 def calibrate_realtime(measured: ArrayLike, reference_norm: ArrayLike, noise_std: float, *, method: str = "ukf",
                        parameters: str = "full", x0: ArrayLike | None = None, P0: ArrayLike | None = None,
-                       Q: ArrayLike | None = None, truth: ArrayLike | None = None, alpha: float = 1e-3,
-                       beta: float = 2.0, kappa: float = 0.0) -> RealtimeCalibrationRun:
+                       Q: ArrayLike | None = None, truth: ArrayLike | None = None, alpha: float = C.UKF_ALPHA,
+                       beta: float = C.UKF_BETA, kappa: float = C.UKF_KAPPA) -> RealtimeCalibrationRun:
     """Calibrate sample by sample from the field magnitudes: the bias and D (or the bias alone).
 
     Parameters

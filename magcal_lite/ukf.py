@@ -32,12 +32,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from magcal_lite import constants as C
 from magcal_lite import kalman
-from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar
 from magcal_lite._filter_checks import Function, check_callable, check_run_inputs, model_result
 from magcal_lite._filterpy_runs import FilterpyRun
 from magcal_lite._filterpy_runs import ukf_filterpy_run as filterpy_run
 from magcal_lite._history import record_run
+from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar
 
 __all__ = ["SigmaPointWeights", "merwe_weights", "sigma_points", "unscented_transform", "CovarianceError",
            "UnscentedFilterBase", "UnscentedKalmanFilter", "BatchUnscentedKalmanFilter", "run_filter", "FilterpyRun",
@@ -73,7 +74,7 @@ class SigmaPointWeights:
         return self.n + self.lam
 
 
-def merwe_weights(n: int, alpha: float = 1e-3, beta: float = 2.0, kappa: float = 0.0) -> SigmaPointWeights:
+def merwe_weights(n: int, alpha: float = C.UKF_ALPHA, beta: float = C.UKF_BETA, kappa: float = C.UKF_KAPPA) -> SigmaPointWeights:
     """The weights of the scaled unscented transform (filterpy's ``MerweScaledSigmaPoints``).
 
     Raises ValueError, naming the argument, for alpha <= 0 or n + kappa <= 0 (no real spread).
@@ -373,7 +374,7 @@ class UnscentedKalmanFilter(UnscentedFilterBase):
     """
 
     def __init__(self, f: Function, h: Function, Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike, *,
-                 alpha: float = 1e-3, beta: float = 2.0, kappa: float = 0.0) -> None:
+                 alpha: float = C.UKF_ALPHA, beta: float = C.UKF_BETA, kappa: float = C.UKF_KAPPA) -> None:
         x = as_float_array(x0, "x0")
         if x.ndim != 1 or x.size == 0:
             raise ValueError(f"x0 must be a state vector of shape (n,); got shape {x.shape}")
@@ -396,7 +397,7 @@ class BatchUnscentedKalmanFilter(UnscentedFilterBase):
     """
 
     def __init__(self, f: Function, h: Function, Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike, *,
-                 alpha: float = 1e-3, beta: float = 2.0, kappa: float = 0.0) -> None:
+                 alpha: float = C.UKF_ALPHA, beta: float = C.UKF_BETA, kappa: float = C.UKF_KAPPA) -> None:
         x = as_float_array(x0, "x0")
         if x.ndim != 2 or x.shape[1] == 0:
             raise ValueError(f"x0 must have shape (N, n), one state per trial; got shape {x.shape}")
