@@ -39,7 +39,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite import ekf, lsq, ukf
+from magcal_lite import constants as C
+from magcal_lite import ekf, kalman, lsq, ukf
+from magcal_lite._history import record_run
 from magcal_lite._validation import as_covariance, as_float_array, as_scalar, check_choice
 
 __all__ = [
@@ -186,15 +188,16 @@ def _prior(parameters: str, x0: ArrayLike | None, P0: ArrayLike | None, Q: Array
     if x.shape[-1:] != (p,) or x.ndim > 2:
         raise ValueError(f"x0 must have shape ({p},) or (N, {p}) for parameters={parameters!r}; got {x.shape}")
     if P0 is None:
-        P = np.diag([(0.1 * float(np.mean(reference_norm))) ** 2] * 3 + [0.05**2] * (p - 3))
+        P = np.diag([(C.REALTIME_P0_BIAS_FRACTION * float(np.mean(reference_norm))) ** 2] * 3
+                    + [C.REALTIME_P0_D_STD**2] * (p - 3))
     else:
-        P = as_covariance(P0, "P0", p, definite=True)
+        P = kalman.initial_covariance(P0, p)
     QQ = np.zeros((p, p)) if Q is None else as_covariance(Q, "Q", p, definite=False)
     return x, P, QQ
 
 
-def realtime_filter(method: str, x0: ArrayLike, P0: ArrayLike, Q: ArrayLike | None = None, *, alpha: float = 1e-3,
-                    beta: float = 2.0, kappa: float = 0.0) -> ukf.BatchUnscentedKalmanFilter | ekf.BatchExtendedKalmanFilter:
+def realtime_filter(method: str, x0: ArrayLike, P0: ArrayLike, Q: ArrayLike | None = None, *, alpha: float = C.UKF_ALPHA,
+                    beta: float = C.UKF_BETA, kappa: float = C.UKF_KAPPA) -> ukf.BatchUnscentedKalmanFilter | ekf.BatchExtendedKalmanFilter:
     """The calibration filter of N trials, ``method`` "ukf" or "ekf", at its prior.
 
     ``x0`` (N, p) and ``P0`` (p, p), p = 9 or 3. The state is constant (f = identity, F = I, Q = 0
@@ -273,8 +276,8 @@ class RealtimeCalibrationRun:
 
 def calibrate_realtime(measured: ArrayLike, reference_norm: ArrayLike, noise_std: float, *, method: str = "ukf",
                        parameters: str = "full", x0: ArrayLike | None = None, P0: ArrayLike | None = None,
-                       Q: ArrayLike | None = None, truth: ArrayLike | None = None, alpha: float = 1e-3,
-                       beta: float = 2.0, kappa: float = 0.0) -> RealtimeCalibrationRun:
+                       Q: ArrayLike | None = None, truth: ArrayLike | None = None, alpha: float = C.UKF_ALPHA,
+                       beta: float = C.UKF_BETA, kappa: float = C.UKF_KAPPA) -> RealtimeCalibrationRun:
     """Calibrate sample by sample from the field magnitudes: the bias and D (or the bias alone).
 
     Parameters
@@ -332,21 +335,14 @@ def calibrate_realtime(measured: ArrayLike, reference_norm: ArrayLike, noise_std
     gaps = np.isnan(m).any(axis=-1)
     m_safe = np.where(gaps[..., None], 0.0, m)                  # h must stay finite on skipped rows
     z = np.where(gaps, np.nan, np.sum(m_safe * m_safe, axis=-1) - np.broadcast_to(H, (N, n_steps)) ** 2)
-    xs, pd = np.empty((N, n_steps + 1, p)), np.empty((N, n_steps + 1, p))
-    nis = np.full((N, n_steps), np.nan)
-    nees = None if xt is None else np.empty((N, n_steps + 1))
-    diag = np.arange(p)
+    truth_steps = None if xt is None else np.broadcast_to(np.expand_dims(xt, -2), (N, n_steps + 1, p))
 
-    def record(k: int) -> None:
-        xs[:, k], pd[:, k] = kf.x, kf.P[:, diag, diag]
-        if nees is not None:
-            e = xt - kf.x
-            nees[:, k] = np.einsum("ni,ni->n", e, np.linalg.solve(kf.P, e[..., None])[..., 0])
+    def step(k: int, z_k: NDArray[np.float64]) -> bool:
+        calibration_step(kf, z_k[:, 0], m_safe[:, k - 1], s)
+        return True
 
-    record(0)
-    for k in range(n_steps):
-        nis[:, k] = calibration_step(kf, z[:, k], m_safe[:, k], s)
-        record(k + 1)
+    run = record_run(kf, z[..., None], truth_steps, step)
+    xs, pd, nis, nees = run.x, run.P_diag, run.nis, run.nees
     out = RealtimeCalibrationRun(method, parameters, xs, pd, kf.P.copy(), np.where(gaps, np.nan, nis), nees,
                                  list(PARAMETERS[parameters]))
     if single:

@@ -32,14 +32,18 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite import ekf
+from magcal_lite import constants as C
+from magcal_lite import kalman
+from magcal_lite._filter_checks import Function, check_callable, check_run_inputs, model_result
+from magcal_lite._filterpy_runs import FilterpyRun
+from magcal_lite._filterpy_runs import ukf_filterpy_run as filterpy_run
+from magcal_lite._history import record_run
 from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar
 
 __all__ = ["SigmaPointWeights", "merwe_weights", "sigma_points", "unscented_transform", "CovarianceError",
            "UnscentedFilterBase", "UnscentedKalmanFilter", "BatchUnscentedKalmanFilter", "run_filter", "FilterpyRun",
            "filterpy_run"]
 
-Function = Callable[[NDArray[np.float64]], ArrayLike]
 
 
 # --- the sigma points and their weights ------------------------------------------------------------
@@ -70,7 +74,7 @@ class SigmaPointWeights:
         return self.n + self.lam
 
 
-def merwe_weights(n: int, alpha: float = 1e-3, beta: float = 2.0, kappa: float = 0.0) -> SigmaPointWeights:
+def merwe_weights(n: int, alpha: float = C.UKF_ALPHA, beta: float = C.UKF_BETA, kappa: float = C.UKF_KAPPA) -> SigmaPointWeights:
     """The weights of the scaled unscented transform (filterpy's ``MerweScaledSigmaPoints``).
 
     Raises ValueError, naming the argument, for alpha <= 0 or n + kappa <= 0 (no real spread).
@@ -248,35 +252,24 @@ def _inverse(S: NDArray[np.float64], step: int) -> NDArray[np.float64]:
     return np.linalg.inv(S)
 
 
-def _callable(fn: object, name: str) -> Function:
-    if not callable(fn):
-        raise TypeError(f"{name} must be a function of the state vector; got {type(fn).__name__}")
-    return fn  # type: ignore[return-value]
-
-
-def _shaped(value: ArrayLike, name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
-    arr = as_float_array(value, f"{name}(x)")
-    if arr.shape != shape:
-        raise ValueError(f"{name}(x) must return shape {shape}; got shape {arr.shape}")
-    return arr
-
-
 def _each(fn: Function, X: NDArray[np.float64], name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
     """fn applied to each sigma point (rows of X), stacked; shapes and values checked once."""
     out = [np.asarray(fn(x), dtype=float) for x in X]
     if any(o.shape != shape for o in out):
         raise ValueError(f"{name}(x) must return shape {shape}; got shape {next(o.shape for o in out if o.shape != shape)}")
-    return _shaped(np.stack(out), name, (len(out),) + shape)
+    return model_result(np.stack(out), name, (len(out),) + shape)
 
 
-def _covariances(value: ArrayLike, name: str, n: int, lead: tuple[int, ...]) -> NDArray[np.float64]:
-    """One symmetric positive definite (n, n) matrix, or one per trial (N, n, n) for a batch."""
-    arr = as_float_array(value, name)
-    if lead and arr.shape == lead + (n, n):
+
+
+def _noise_covariance(R: ArrayLike, m: int, lead: tuple[int, ...]) -> NDArray[np.float64]:
+    """An update's R: one (m, m), or one per trial (N, m, m) for a batch, each positive definite."""
+    arr = as_float_array(R, "R")
+    if lead and arr.shape == lead + (m, m):
         for j in range(lead[0]):
-            as_covariance(arr[j], f"{name}[{j}]", n, definite=True)
+            as_covariance(arr[j], f"R[{j}]", m, definite=True)
         return arr
-    return as_covariance(arr, name, n, definite=True)
+    return as_covariance(arr, "R", m, definite=True)
 
 
 class UnscentedFilterBase:
@@ -284,12 +277,13 @@ class UnscentedFilterBase:
 
     def _setup(self, f: object, h: object, Q: ArrayLike, R: ArrayLike, x: NDArray[np.float64], P0: ArrayLike,
                alpha: float, beta: float, kappa: float, lead: tuple[int, ...]) -> None:
-        self.f, self.h = _callable(f, "f"), _callable(h, "h")
+        self.f, self.h = check_callable(f, "f"), check_callable(h, "h")
         n = x.shape[-1]
         self.Q = as_covariance(Q, "Q", n, definite=False)
         self.R = as_covariance(R, "R", definite=True)
         self.weights = merwe_weights(n, alpha, beta, kappa)
-        self.x, self.P = x.copy(), np.array(np.broadcast_to(_covariances(P0, "P0", n, lead), lead + (n, n)))
+        self.x = x.copy()
+        self.P = np.array(np.broadcast_to(kalman.initial_covariance(P0, n, lead[0] if lead else None), lead + (n, n)))
         self._factor: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         self.step = 0
         self.y: NDArray[np.float64] | None = None       # y, S, K and nis: of the last update
@@ -338,8 +332,8 @@ class UnscentedFilterBase:
             self.y, self.S = np.full(lead + (m,), np.nan), np.full(lead + (m, m), np.nan)
             self.K, self.nis = np.zeros(lead + (n, m)), (np.full(lead, np.nan) if lead else float("nan"))
             return False
-        RR = self.R if R is None else _covariances(R, "R", m, lead)
-        hh = self.h if h is None else _callable(h, "h")
+        RR = self.R if R is None else _noise_covariance(R, m, lead)
+        hh = self.h if h is None else check_callable(h, "h")
         U = self._sqrt("P- (the predicted covariance)")
         self.x, self.P, U, self.y, self.S, self.K, nis = _update(self.x, self.P, U, zz, self.weights,
                                                                  lambda X: self._apply_h(X, hh), RR, self.step)
@@ -380,7 +374,7 @@ class UnscentedKalmanFilter(UnscentedFilterBase):
     """
 
     def __init__(self, f: Function, h: Function, Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike, *,
-                 alpha: float = 1e-3, beta: float = 2.0, kappa: float = 0.0) -> None:
+                 alpha: float = C.UKF_ALPHA, beta: float = C.UKF_BETA, kappa: float = C.UKF_KAPPA) -> None:
         x = as_float_array(x0, "x0")
         if x.ndim != 1 or x.size == 0:
             raise ValueError(f"x0 must be a state vector of shape (n,); got shape {x.shape}")
@@ -403,7 +397,7 @@ class BatchUnscentedKalmanFilter(UnscentedFilterBase):
     """
 
     def __init__(self, f: Function, h: Function, Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike, *,
-                 alpha: float = 1e-3, beta: float = 2.0, kappa: float = 0.0) -> None:
+                 alpha: float = C.UKF_ALPHA, beta: float = C.UKF_BETA, kappa: float = C.UKF_KAPPA) -> None:
         x = as_float_array(x0, "x0")
         if x.ndim != 2 or x.shape[1] == 0:
             raise ValueError(f"x0 must have shape (N, n), one state per trial; got shape {x.shape}")
@@ -414,15 +408,15 @@ class BatchUnscentedKalmanFilter(UnscentedFilterBase):
         return self.x.shape[0]
 
     def _apply_f(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
-        return _shaped(self.f(X), "f", X.shape)
+        return model_result(self.f(X), "f", X.shape)
 
     def _apply_h(self, X: NDArray[np.float64], h: Function) -> NDArray[np.float64]:
-        return _shaped(h(X), "h", X.shape[:2] + (self.dim_z,))
+        return model_result(h(X), "h", X.shape[:2] + (self.dim_z,))
 
 
 def run_filter(kf: UnscentedKalmanFilter | BatchUnscentedKalmanFilter, measurements: ArrayLike,
                truth: ArrayLike | None = None,
-               measurement_model: Callable[[int], Function] | None = None) -> ekf.FilterHistory:
+               measurement_model: Callable[[int], Function] | None = None) -> kalman.FilterRun:
     """Run ``kf`` (advanced in place) through ``measurements``: predict, then update, at each step.
 
     The interface and result of :func:`magcal_lite.ekf.run_filter`: ``measurements`` (n_steps, m)
@@ -431,62 +425,10 @@ def run_filter(kf: UnscentedKalmanFilter | BatchUnscentedKalmanFilter, measureme
     """
     if not isinstance(kf, (UnscentedKalmanFilter, BatchUnscentedKalmanFilter)):
         raise TypeError(f"kf must be an UnscentedKalmanFilter or BatchUnscentedKalmanFilter; got {type(kf).__name__}")
-    lead = kf.x.shape[:-1]
-    n, m = kf.dim_x, kf.dim_z
-    z, truth = ekf.check_run_inputs(measurements, truth, measurement_model, lead, n, m, "h")
-    n_steps = z.shape[-2]
-    xs, pd = np.empty(lead + (n_steps + 1, n)), np.empty(lead + (n_steps + 1, n))
-    ys, nis = np.full(lead + (n_steps, m), np.nan), np.full(lead + (n_steps,), np.nan)
-    nees = np.empty(lead + (n_steps + 1,)) if truth is not None else None
-    diag = np.arange(n)
+    z, truth = check_run_inputs(measurements, truth, measurement_model, kf.x.shape[:-1], kf.dim_x, kf.dim_z, "h")
 
-    def record(k: int) -> None:
-        xs[..., k, :], pd[..., k, :] = kf.x, kf.P[..., diag, diag]
-        if nees is not None:
-            e = truth[..., k, :] - kf.x
-            nees[..., k] = np.einsum("...i,...i->...", e, np.linalg.solve(kf.P, e[..., None])[..., 0])
-
-    record(0)
-    for k in range(1, n_steps + 1):
+    def step(k: int, z_k: NDArray[np.float64]) -> bool:
         kf.predict()
-        if kf.update(z[..., k - 1, :], h=measurement_model(k) if measurement_model is not None else None):
-            ys[..., k - 1, :], nis[..., k - 1] = kf.y, kf.nis
-        record(k)
-    return ekf.FilterHistory(x=xs, P_diag=pd, y=ys, nis=nis, nees=nees)
+        return kf.update(z_k, h=measurement_model(k) if measurement_model is not None else None)
 
-
-@dataclass(frozen=True)
-class FilterpyRun:
-    """States ``x`` (n_steps + 1, n) and covariances ``P`` (n_steps + 1, n, n) of a filterpy run."""
-
-    x: NDArray[np.float64]
-    P: NDArray[np.float64]
-
-
-def filterpy_run(f: Function, h: Function, Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike,
-                 measurements: ArrayLike, *, alpha: float = 1e-3, beta: float = 2.0,
-                 kappa: float = 0.0) -> FilterpyRun:
-    """The same filter through filterpy 2.0.0's ``UnscentedKalmanFilter`` and ``MerweScaledSigmaPoints``.
-
-    filterpy's model functions take ``(x, dt)`` and ``x``; ``f`` is wrapped accordingly, with dt = 1
-    (unused). Steps whose measurement holds NaN are passed as ``None``, which filterpy skips.
-    """
-    from filterpy.kalman import MerweScaledSigmaPoints
-    from filterpy.kalman import UnscentedKalmanFilter as FilterpyUKF
-
-    ours = UnscentedKalmanFilter(f, h, Q, R, x0, P0, alpha=alpha, beta=beta, kappa=kappa)   # validates
-    z = as_float_array(measurements, "measurements", allow_nan=True)
-    n, m = ours.dim_x, ours.dim_z
-    if z.ndim != 2 or z.shape[1] != m:
-        raise ValueError(f"measurements must have shape (n_steps, {m}); got shape {z.shape}")
-    points = MerweScaledSigmaPoints(n, alpha=alpha, beta=beta, kappa=kappa)
-    kf = FilterpyUKF(dim_x=n, dim_z=m, dt=1.0, hx=lambda x: np.asarray(h(x), dtype=float),
-                     fx=lambda x, dt: np.asarray(f(x), dtype=float), points=points)
-    kf.x, kf.P, kf.Q, kf.R = ours.x.copy(), ours.P.copy(), ours.Q.copy(), ours.R.copy()
-    xs, Ps = np.empty((z.shape[0] + 1, n)), np.empty((z.shape[0] + 1, n, n))
-    xs[0], Ps[0] = kf.x, kf.P
-    for k, zk in enumerate(z, start=1):
-        kf.predict()
-        kf.update(None if np.isnan(zk).any() else zk)
-        xs[k], Ps[k] = kf.x, kf.P
-    return FilterpyRun(x=xs, P=Ps)
+    return record_run(kf, z, truth, step)
