@@ -1,20 +1,34 @@
-"""The exercise workbooks: each stub fails its check with a helpful message, and the book's
-reference solution (the cell tagged ``solution`` that defines the same function) passes it."""
+"""The exercise workbooks and their checks, found rather than listed: every stub fails its check
+with a helpful message, the book's reference solution (the cell tagged ``solution`` that defines
+the same function) passes it, every wrong answer a check module declares (its ``MISTAKES``) fails
+with the message declared, and every workbook cell runs with the solutions in place.
+
+A new exercise needs no line here: the book's page (exercise and solution), the workbook (stub
+and check cell) and the check module (the check and its ``MISTAKES``) are enough.
+"""
 
 from __future__ import annotations
 
 import ast
+import contextlib
+import importlib
+import io
 import pathlib
+import pkgutil
+import re
 
 import jupytext
 import numpy as np
 import pytest
 
+import magcal_lite.checks
 from magcal_lite.checks import ExerciseCheckError
 from magcal_lite.checks import field_heading as field_checks
 from magcal_lite.checks import sensors as sensor_checks
+from magcal_lite.checks._common import Accepted, Forbidden, Mistake
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
+WORKBOOKS = sorted((ROOT / "exercises").glob("*.md"))
 
 
 def _code_cells(path: pathlib.Path) -> list:
@@ -36,10 +50,17 @@ def _solutions() -> dict[str, str]:
     return out
 
 
+def _called_check(check_source: str) -> str:
+    """The check function a check cell calls: ``print(check_x(x))`` -> ``check_x``."""
+    called = re.findall(r"\b(check_\w+)\(", check_source)
+    assert len(called) == 1, f"a check cell calls one check; this one calls {called}: {check_source!r}"
+    return called[0]
+
+
 def _workbook_cases() -> list[tuple[str, str, str, str, str]]:
     """(workbook, function name, setup, stub, check) sources for every stub; setup is the first cell."""
     cases = []
-    for md in sorted((ROOT / "exercises").glob("*.md")):
+    for md in WORKBOOKS:
         cells = _code_cells(md)
         for k, cell in enumerate(cells):
             if "stub" in cell.metadata.get("tags", []):
@@ -51,11 +72,22 @@ def _workbook_cases() -> list[tuple[str, str, str, str, str]]:
 
 CASES = _workbook_cases()
 SOLUTIONS = _solutions()
+CASES_BY_NAME = {case[1]: case for case in CASES}
+EXERCISE_OF_CHECK = {_called_check(case[4]): case[1] for case in CASES}
+CHECK_MODULES = [importlib.import_module(f"magcal_lite.checks.{m.name}")
+                 for m in pkgutil.iter_modules(magcal_lite.checks.__path__) if not m.name.startswith("_")]
+CHECKS = {name: (module, getattr(module, name)) for module in CHECK_MODULES for name in module.__all__}
+MISTAKES = [(module, mistake) for module in CHECK_MODULES for mistake in getattr(module, "MISTAKES", ())]
+ACCEPTED = [(module, accepted) for module in CHECK_MODULES for accepted in getattr(module, "ACCEPTED", ())]
+
+
+def _ids(cases):
+    return [f"{c[0]}::{c[1]}" for c in cases]
 
 
 def test_every_workbook_has_stubs():
     workbooks = {case[0] for case in CASES}
-    assert workbooks == {p.name for p in (ROOT / "exercises").glob("*.md")}
+    assert workbooks == {p.name for p in WORKBOOKS}
 
 
 def test_stubs_and_solutions_pair_up():
@@ -63,72 +95,98 @@ def test_stubs_and_solutions_pair_up():
     assert {case[1] for case in CASES} == set(SOLUTIONS)
 
 
-@pytest.mark.parametrize("case", CASES, ids=[f"{c[0]}::{c[1]}" for c in CASES])
+def test_every_check_is_called_by_a_workbook_and_declares_its_mistakes():
+    """Each public check of each check module has a check cell, and at least one declared wrong answer."""
+    assert set(EXERCISE_OF_CHECK) == set(CHECKS)
+    declared = {mistake.check for _, mistake in MISTAKES}
+    assert set(CHECKS) <= declared, f"checks with no MISTAKES: {sorted(set(CHECKS) - declared)}"
+    for module, entry in [*MISTAKES, *ACCEPTED]:
+        assert entry.check in module.__all__, f"{module.__name__}: {entry.check} is not one of its checks"
+        assert isinstance(entry, (Mistake, Accepted))
+
+
+def _namespace(case) -> dict:
+    namespace: dict = {}
+    exec(case[2], namespace)
+    return namespace
+
+
+@pytest.mark.parametrize("case", CASES, ids=_ids(CASES))
 def test_untouched_stub_fails_helpfully(case):
     _, name, setup, stub, check = case
-    namespace: dict = {}
-    exec(setup, namespace)
+    namespace = _namespace(case)
     exec(stub, namespace)
     with pytest.raises(ExerciseCheckError, match="still the stub"):
         exec(check, namespace)
 
 
-@pytest.mark.parametrize("case", CASES, ids=[f"{c[0]}::{c[1]}" for c in CASES])
+@pytest.mark.parametrize("case", CASES, ids=_ids(CASES))
 def test_reference_solution_passes(case, capsys):
     _, name, setup, _, check = case
-    namespace: dict = {}
-    exec(setup, namespace)
+    namespace = _namespace(case)
     exec(SOLUTIONS[name], namespace)
     exec(check, namespace)
     assert "correct" in capsys.readouterr().out
 
 
-# Plausible wrong answers: each check must reject them, and say something useful. (The checks of
-# later chapters test their wrong answers in their own test modules.)
-WRONG = [
-    (sensor_checks.check_undo_bias_and_scale, lambda m, b, s: np.asarray(m) / s - b, "order of the two steps is reversed"),
-    (sensor_checks.check_undo_bias_and_scale, lambda m, b, s: (np.asarray(m) - b) * s, "multiplied"),
-    (sensor_checks.check_undo_bias_and_scale, lambda m, b, s: None, "forget the `return`"),
-    (sensor_checks.check_undo_bias_and_scale, lambda m, b, s: np.asarray(m)[:, :2], "shape"),
-    (sensor_checks.check_minmax_bias, lambda m: np.asarray(m).mean(axis=0), "mean of the samples"),
-    (sensor_checks.check_minmax_bias, lambda m: np.median(m, axis=0) + 0.1, "off the true bias"),
-    (field_checks.check_heading_atan2, lambda x, y: np.degrees(np.arctan2(y, x)) % 360, "expected 90"),
-    (field_checks.check_heading_atan2, lambda x, y: np.degrees(np.arctan2(-np.asarray(y), x)), "wrap negative"),
-    (field_checks.check_heading_atan2, lambda x, y: 1 / 0, "ZeroDivisionError"),
-    (field_checks.check_dipole_magnitude_range, lambda i, d, l: (1.0, 2.0), "field's range"),
-    (field_checks.check_dipole_magnitude_range, lambda i, d, l: 1.0, r"must return 2 numbers \(min, max\)"),
-    # a tiny negative angle % 360 rounds to 360.0: the edge the check must catch
-    (field_checks.check_heading_atan2, lambda x, y: np.degrees(np.arctan2(-np.asarray(y), x)) % 360, "outside \\[0, 360\\)"),
-    (sensor_checks.check_fit_twelve_parameters, lambda m, b: _twelve(m, b)[::-1], "T returned shape"),
-    (sensor_checks.check_fit_twelve_parameters, lambda m, b: (_twelve(m, b)[0].T, _twelve(m, b)[1]), "transposed"),
-    (sensor_checks.check_fit_twelve_parameters, lambda m, b: (np.linalg.inv(_twelve(m, b)[0]), _twelve(m, b)[1]), "inverse map"),
-    (sensor_checks.check_fit_twelve_parameters, lambda m, b: (np.linalg.lstsq(b, m, rcond=None)[0].T, np.zeros(3)), "no intercept"),
-    (sensor_checks.check_fit_twelve_parameters, lambda m, b: (_twelve(m[:13], b[:13])[0], _twelve(m[:13], b[:13])[1]) if len(m) else None,
-     "exact without noise, but far off"),
-    (field_checks.check_fit_horizontal_ellipse, lambda x, y: (np.array([(x.max() + x.min()) / 2, (y.max() + y.min()) / 2]), np.ones(2)),
-     "mid-range"),
-    (field_checks.check_fit_horizontal_ellipse, lambda x, y: (np.array([x.mean(), y.mean()]), np.ones(2)), "mean of the readings"),
-    (field_checks.check_fit_horizontal_ellipse, lambda x, y: (np.zeros(2), np.array([0.144, 0.186])), "centre .* is not"),
-    (field_checks.check_fit_horizontal_ellipse, lambda x, y: (np.zeros(3), np.ones(2)), "centre returned shape"),
-    (field_checks.check_nondipole_fraction, lambda a, i, d: 0.5, "too high"),
-    (field_checks.check_nondipole_fraction, lambda a, i, d: 3000.0, "ratio of rms values"),
-]
+def _solution(name: str):
+    namespace = _namespace(CASES_BY_NAME[name])
+    exec(SOLUTIONS[name], namespace)
+    return namespace[name]
 
 
-def _twelve(measured, true):
-    coef, *_ = np.linalg.lstsq(np.column_stack([true, np.ones(len(true))]), measured, rcond=None)
-    return coef[:3].T, coef[3]
+def _right_answer_for(check_name: str):
+    return _solution(EXERCISE_OF_CHECK[check_name])
 
 
-@pytest.mark.parametrize("check, answer, message", WRONG)
-def test_checks_reject_wrong_answers(check, answer, message):
-    with pytest.raises(ExerciseCheckError, match=message):
-        check(answer)
+def _held(owner, attr):
+    """What ``owner.attr`` holds: on a class, the entry itself (a classmethod), not a new bound method."""
+    return vars(owner)[attr] if isinstance(owner, type) and attr in vars(owner) else getattr(owner, attr)
 
 
-def test_check_rejects_a_non_function():
+def _ruled_out(module) -> list[tuple[object, str, object]]:
+    """Every function a check module's rules stop, with what its owner holds now."""
+    return [(owner, attr, _held(owner, attr)) for rules in vars(module).values() if isinstance(rules, Forbidden)
+            for owner, attr, _ in rules.rules]
+
+
+@pytest.mark.parametrize("module, mistake", MISTAKES,
+                         ids=[f"{m.__name__.rsplit('.', 1)[1]}::{x.check}::{x.message or x.hint_says}" for m, x in MISTAKES])
+def test_a_declared_mistake_fails_its_check_with_its_message(module, mistake):
+    """Each wrong answer a check module declares fails, saying what was declared; where it calls a
+    function the exercise rules out, the message says why and the function is put back after; where
+    hints are declared, the first message keeps the formula back and the last hint gives it."""
+    check = getattr(module, mistake.check)
+    right = _right_answer_for(mistake.check) if mistake.derive is not None else None
+    answer = mistake.wrong_answer(right)
+    before = _ruled_out(module)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        with pytest.raises(ExerciseCheckError, match=mistake.message) as first:
+            check(answer)
+    assert all(_held(owner, attr) is held for owner, attr, held in before), "a ruled-out function was not restored"
+    if "which this exercise rules out" in mistake.message:
+        assert "The exercise is" in str(first.value)                   # it says why
+    if mistake.hint_says is not None:
+        assert mistake.hint_says not in str(first.value) and "hint=1" in str(first.value)
+        levels = len(first.value.hints)
+        assert levels >= 1
+        with pytest.raises(ExerciseCheckError) as full:
+            check(answer, hint=levels)
+        text = str(full.value)
+        assert mistake.hint_says in text and "Hint 1:" in text and "For a hint" not in text
+        assert text.split("\n")[0] == str(first.value).split("\n")[0]
+
+
+@pytest.mark.parametrize("module, accepted", ACCEPTED, ids=[a.why for _, a in ACCEPTED])
+def test_a_declared_alternative_passes(module, accepted):
+    answer = accepted.derive(_right_answer_for(accepted.check))
+    assert "correct" in getattr(module, accepted.check)(answer)
+
+
+@pytest.mark.parametrize("name", sorted(CHECKS))
+def test_every_check_rejects_a_non_function(name):
     with pytest.raises(ExerciseCheckError, match="expected a function"):
-        field_checks.check_heading_atan2(42)
+        CHECKS[name][1](42)
 
 
 def test_tuple_answers_are_checked_part_by_part():
@@ -142,14 +200,6 @@ def test_tuple_answers_are_checked_part_by_part():
         as_arrays((np.zeros(2), np.zeros(2)), "f", {"a": (2,), "b": (3,)})
 
 
-# --- checks a reader cannot fool, that do not give the answer away ----------------------------------
-
-def _checks_of(setup: str, check: str):
-    """The check function a check cell calls, from the workbook's first cell's imports."""
-    namespace: dict = {}
-    exec(setup, namespace)
-    name = check.split("print(")[1].split("(")[0]
-    return namespace[name]
 
 
 def _listified(value):
@@ -161,84 +211,50 @@ def _listified(value):
     return value
 
 
-# where the exercise asks for a pair of numbers, (a, b), a list or tuple is the answer asked for
-PAIRS = {"line_by_normal_equations", "scalar_kalman_step", "dipole_magnitude_range"}
+READERS = ("as_array", "as_arrays", "as_numbers", "as_number")
 
 
-def _solution(name: str):
-    namespace: dict = {}
-    exec(CASES_BY_NAME[name][2], namespace)
-    exec(SOLUTIONS[name], namespace)
-    return namespace[name]
+def _kind(module, check, right, monkeypatch) -> str:
+    """What the exercise asks for, read from how its check reads the book's solution: "arrays" (an
+    array of a shape, or a tuple of them), "numbers" (a pair such as (a, b)), "number", or "other" (a
+    verdict's words)."""
+    used: set[str] = set()
+    for reader in READERS:
+        if hasattr(module, reader):
+            original = getattr(module, reader)
+
+            def recording(value, name, *shape, _reader=reader, _original=original):
+                if not (_reader == "as_array" and shape == ((),)):
+                    used.add(_reader)
+                return _original(value, name, *shape)
+            monkeypatch.setattr(module, reader, recording)
+    assert "correct" in check(right)
+    monkeypatch.undo()
+    if used & {"as_array", "as_arrays"}:
+        return "arrays"
+    return "numbers" if "as_numbers" in used else "number" if "as_number" in used else "other"
 
 
-CASES_BY_NAME = {case[1]: case for case in CASES}
-ARRAY_ANSWERS = [c for c in CASES if c[1] not in PAIRS | {"r_verdict", "steady_state_gain", "nondipole_fraction"}]
-
-
-@pytest.mark.parametrize("case", ARRAY_ANSWERS, ids=[f"{c[0]}::{c[1]}" for c in ARRAY_ANSWERS])
-def test_a_list_where_an_array_is_asked_is_refused_naming_type_and_shape(case):
-    _, name, setup, _, check = case
+@pytest.mark.parametrize("case", CASES, ids=_ids(CASES))
+def test_the_type_of_an_answer_is_held_to_what_the_exercise_asks(case, monkeypatch):
+    """Where an array is asked, a list is refused, naming the type and the shape; where a pair of
+    numbers (a, b) is asked, a tuple or an array is the answer; where one number is asked, a list is
+    refused; where a verdict is asked, a word outside the verdicts is declared wrong."""
+    _, name, _, _, check_source = case
     right = _solution(name)
-    with pytest.raises(ExerciseCheckError, match=r"returned a list; it must return a NumPy array of shape \("):
-        _checks_of(setup, check)(lambda *args: _listified(right(*args)))
-
-
-def test_a_pair_of_numbers_may_be_a_tuple_or_an_array():
-    for name in PAIRS:
-        _, _, setup, _, check = CASES_BY_NAME[name]
-        right = _solution(name)
+    module, check = CHECKS[_called_check(check_source)]
+    kind = _kind(module, check, right, monkeypatch)
+    if kind == "arrays":
+        with pytest.raises(ExerciseCheckError, match=r"returned a list; it must return a NumPy array of shape \("):
+            check(lambda *args: _listified(right(*args)))
+    elif kind == "numbers":
         for wrap in (tuple, np.array):
-            assert "correct" in _checks_of(setup, check)(lambda *args, w=wrap: w(np.asarray(right(*args)).tolist()))
-
-
-def _forbidden_cases():
-    import filterpy.kalman
-    import scipy.linalg
-    import scipy.stats
-
-    from magcal_lite import attitude, attitude_determination as ad, comparison, heading, lsq, sensors, ukf
-
-    return [
-        ("undo_bias_and_scale", lambda m, b, s: sensors.correct(m, sensors.SensorModel(bias=b, scale=s)),
-         "magcal_lite.sensors.correct"),
-        ("line_by_normal_equations", lambda x, y: tuple(lsq.fit_line(x, y)), "magcal_lite.lsq.fit_line"),
-        ("line_by_normal_equations", lambda x, y: tuple(np.polyfit(x, y, 1)[::-1]), "np.polyfit"),
-        ("line_by_normal_equations", lambda x, y: (lambda r: (r.intercept, r.slope))(scipy.stats.linregress(x, y)),
-         "scipy.stats.linregress"),
-        ("line_by_normal_equations", lambda x, y: tuple(scipy.linalg.lstsq(np.column_stack([np.ones_like(x), x]), y)[0]),
-         "scipy.linalg.lstsq"),
-        ("line_by_normal_equations", lambda x, y: tuple(np.linalg.pinv(np.column_stack([np.ones_like(x), x])) @ y),
-         "np.linalg.pinv"),
-        ("psi_row", lambda x, dt: attitude.jacobian(x, attitude.AttitudeParams(time_step_s=dt))[2],
-         "magcal_lite.attitude.jacobian"),
-        ("paired_z", lambda a, b, t: comparison.paired_difference(a, b, t).z, "magcal_lite.comparison.paired_difference"),
-        ("paired_z", lambda a, b, t: scipy.stats.ttest_rel((a - t) ** 2, (b - t) ** 2).statistic, "scipy.stats.ttest_rel"),
-        ("optimal_quaternion", lambda b, r, w: ad.q_method(b, r, w), "ad.q_method"),
-        ("optimal_quaternion", lambda b, r, w: ad.wahba_svd(b, r, w), "ad.wahba_svd"),
-        ("heading_atan2", lambda x, y: heading.heading_deg(x, y), "magcal_lite.heading.heading_deg"),
-        ("heading_atan2", lambda x, y: heading.heading_quadrant_table_deg(x, y),
-         "magcal_lite.heading.heading_quadrant_table_deg"),
-        ("sigma_weights", lambda n, a, b, k: (lambda p: (p.Wm, p.Wc))(filterpy.kalman.MerweScaledSigmaPoints(n, a, b, k)),
-         "filterpy.kalman.MerweScaledSigmaPoints"),
-        ("sigma_weights", lambda n, a, b, k: tuple(ukf.merwe_weights(n, a, b, k))[:2], "magcal_lite.ukf.merwe_weights"),
-        ("unscented", lambda g, m, c, a=1e-3, b=2.0, k=0.0: ukf.sigma_points(m, c, None), "magcal_lite.ukf.sigma_points"),
-    ]
-
-
-@pytest.mark.parametrize("name, answer, label", _forbidden_cases(), ids=[c[2] for c in _forbidden_cases()])
-def test_a_ruled_out_function_fails_the_check_and_is_restored(name, answer, label):
-    """'Without calling X': an answer that calls X fails, saying so and why; X works again after."""
-    import importlib
-
-    _, _, setup, _, check = CASES_BY_NAME[name]
-    module_name, attr = label.replace("ad.", "magcal_lite.attitude_determination.").replace("np.", "numpy.").rsplit(".", 1)
-    owner = importlib.import_module(module_name)
-    before = getattr(owner, attr)
-    with pytest.raises(ExerciseCheckError, match=f"calls {label}, which this exercise rules out") as err:
-        _checks_of(setup, check)(answer)
-    assert "The exercise is" in str(err.value)                        # it says why
-    assert getattr(owner, attr) is before
+            assert "correct" in check(lambda *args, w=wrap: w(np.asarray(right(*args)).tolist()))
+    elif kind == "number":
+        with pytest.raises(ExerciseCheckError, match="it must return one number"):
+            check(lambda *args: [float(right(*args))])
+    else:
+        assert any(m.check == _called_check(check_source) and "must return" in m.message for _, m in MISTAKES)
 
 
 def test_a_ruled_out_function_imported_under_its_own_name_is_caught_too():
@@ -278,80 +294,6 @@ def test_a_ruled_out_function_reached_through_another_module_or_a_default_argume
     assert internals.polyfit is before and through_a_default.__defaults__ == (np.polyfit,)
 
 
-def test_a_ruled_out_classmethod_is_put_back_as_a_classmethod():
-    from scipy.spatial.transform import Rotation
-
-    from magcal_lite.checks import attitude_determination as ad_checks
-
-    held = vars(Rotation)["align_vectors"]
-    with pytest.raises(ExerciseCheckError, match="calls scipy's Rotation.align_vectors"):
-        ad_checks.check_optimal_quaternion(lambda b, r, w: Rotation.align_vectors(b, r, w)[0].as_quat())
-    assert vars(Rotation)["align_vectors"] is held
-
-
-def test_an_answer_with_the_first_sensors_numbers_written_in_fails():
-    def written_in(m, b, s):
-        return (m - np.array([0.3, -0.2, 0.1])) / np.array([0.9, 1.1, 1.05])
-
-    with pytest.raises(ExerciseCheckError, match="second sensor: use the bias and scale passed in"):
-        sensor_checks.check_undo_bias_and_scale(written_in)
-
-
-def test_a_bias_written_into_the_answer_fails():
-    with pytest.raises(ExerciseCheckError, match="second sensor: compute it from the readings passed in"):
-        sensor_checks.check_minmax_bias(lambda m: np.array([0.12, -0.05, 0.02]))
-
-
-def test_the_nees_check_sees_an_inverse_formed_by_scipy_or_inside_numpy():
-    import scipy.linalg
-
-    from magcal_lite.checks import ekf as ekf_checks
-
-    def by_scipy(e, P):
-        return np.einsum("...i,...ij,...j", e, scipy.linalg.inv(P), e)
-
-    def by_matrix_power(e, P):                      # numpy's matrix_power(P, -1) calls its own bound inv
-        return np.einsum("...i,...ij,...j", e, np.linalg.matrix_power(P, -1), e)
-
-    for answer, label in ((by_scipy, "scipy.linalg.inv"), (by_matrix_power, "np.linalg.inv")):
-        with pytest.raises(ExerciseCheckError, match=rf"you formed P\^-1 \({label}\)"):
-            ekf_checks.check_nees(answer)
-
-
-def test_the_nondipole_check_says_how_far_off_not_the_value_and_tries_a_second_date():
-    import datetime
-
-    from magcal_lite.checks.field_heading import _nondipole_fraction
-
-    first = datetime.datetime(2025, 1, 1)
-    want = _nondipole_fraction(550.0, 85.0, first)
-    with pytest.raises(ExerciseCheckError) as err:
-        field_checks.check_nondipole_fraction(lambda a, i, d: 1.1 * want)
-    assert "10.00% too high" in str(err.value) and f"{want:.4g}" not in str(err.value)
-
-    def ignores_the_date(a, i, d):                  # right for each orbit, but always at the first date
-        return _nondipole_fraction(a, i, first)
-
-    with pytest.raises(ExerciseCheckError, match="on 2030-01-01 \\(use the date passed in\\)"):
-        field_checks.check_nondipole_fraction(ignores_the_date)
-
-
-def test_simulation_answers_with_numbers_of_their_own_fail():
-    from magcal_lite import comparison
-    from magcal_lite.checks import comparison as comparison_checks
-    from magcal_lite.checks import ekf as ekf_checks
-
-    bound = comparison.crlb_sd(comparison.EstimationSetup.table("5.2"))
-    with pytest.raises(ExerciseCheckError, match="another random generator gave the very same spread"):
-        ekf_checks.check_ekf2_spread(lambda unit, n, rng: bound.copy() if unit == "deg" else 10 * bound)
-    with pytest.raises(ExerciseCheckError, match="another random generator gave the very same ratios"):
-        comparison_checks.check_noise_rerun(lambda s, n, rng: np.ones(3) if s == 0.05 else np.full(3, 1.7))
-
-
-def test_a_nan_answer_is_refused_as_not_finite_not_crashing_the_check():
-    with pytest.raises(ExerciseCheckError, match="returned nan: it must be finite"):
-        field_checks.check_heading_atan2(lambda x, y: np.full(np.shape(x), np.nan))
-
 
 def _frames(error: BaseException) -> list[str]:
     import traceback
@@ -360,7 +302,7 @@ def _frames(error: BaseException) -> list[str]:
             for f in traceback.extract_tb(e.__traceback__)]
 
 
-@pytest.mark.parametrize("case", CASES, ids=[f"{c[0]}::{c[1]}" for c in CASES])
+@pytest.mark.parametrize("case", CASES, ids=_ids(CASES))
 def test_a_failing_check_shows_no_line_of_the_check(case):
     """The traceback of a failing check, chained causes included, has no frame in the check's own
     module, whose code holds the reference answer: the reader sees the message."""
@@ -397,7 +339,7 @@ def _run_cells_untouched(path: pathlib.Path) -> list[tuple[str, BaseException | 
     return outcomes
 
 
-@pytest.mark.parametrize("workbook", sorted((ROOT / "exercises").glob("*.md")), ids=lambda p: p.stem)
+@pytest.mark.parametrize("workbook", WORKBOOKS, ids=lambda p: p.stem)
 def test_with_the_stubs_untouched_every_cell_fails_only_with_advice(workbook, capsys):
     """Run top to bottom as a reader would before writing anything: no bare NotImplementedError,
     in a check cell or in a cell that uses an answer (the Kalman gain's, the UKF transform's)."""
@@ -407,39 +349,25 @@ def test_with_the_stubs_untouched_every_cell_fails_only_with_advice(workbook, ca
             assert "still the stub" in str(exc)
 
 
-# Graduated hints: the first message says what is wrong; the formula comes only when asked for.
-def _hint_cases():
-    from magcal_lite.checks import kalman as kc, least_squares as lc, ekf as ec, comparison as cc, ukf as uc
 
-    def line_wrong_slope(x, y):
-        n = x.size
-        return 0.0, (np.sum(x * y) - np.sum(x) * np.sum(y)) / (n * np.sum(x * x))
-
-    return [
-        (lc.check_line_by_normal_equations, line_wrong_slope, "n sum xy"),
-        (kc.check_scalar_kalman_step, lambda x, p, z, q, r: (z, p), "K = p-/(p- + r)"),
-        (kc.check_steady_state_gain, lambda q, r: q / (q + r), "positive root"),
-        (ec.check_psi_row, lambda x, dt: np.ones(6), "tan(phi) (wx sin psi"),
-        (ec.check_nees, lambda e, P: 2 * np.einsum("...i,...i->...", e, np.linalg.solve(P, e[..., None])[..., 0]),
-         "np.linalg.solve"),
-        (cc.check_paired_z, lambda a, b, t: np.ones(3), "sd(d, ddof=1)"),
-        (uc.check_sigma_weights, lambda n, a, b, k: (np.ones(2 * n + 1), np.ones(2 * n + 1)), "1/(2 c^2)"),
-        (sensor_checks.check_undo_bias_and_scale, lambda m, b, s: np.asarray(m) - b, "B = (m - b)/s"),
-        (field_checks.check_heading_atan2, lambda x, y: np.degrees(np.arctan2(y, x)) % 360, "atan2(-myh, mxh)"),
-    ]
-
-
-@pytest.mark.parametrize("check, answer, formula", _hint_cases(), ids=[c[2] for c in _hint_cases()])
-def test_hints_are_graduated(check, answer, formula):
-    with pytest.raises(ExerciseCheckError) as first:
-        check(answer)
-    assert formula not in str(first.value) and "hint=1" in str(first.value)
-    levels = len(first.value.hints)
-    assert levels >= 1
-    with pytest.raises(ExerciseCheckError) as full:
-        check(answer, hint=levels)
-    assert formula in str(full.value) and "Hint 1:" in str(full.value) and "For a hint" not in str(full.value)
-    assert str(full.value).split("\n")[0] == str(first.value).split("\n")[0]
+@pytest.mark.parametrize("workbook", WORKBOOKS, ids=lambda p: p.stem)
+def test_with_the_solutions_in_place_every_cell_runs(workbook):
+    """Every cell of the workbook, top to bottom in one namespace as a reader runs it, each stub
+    replaced by the book's solution: the set-up cells, the cells that use an answer after its check
+    (the Kalman gain's, the UKF transform's), every check cell printing that the answer is correct."""
+    namespace: dict = {}
+    checks = 0
+    for cell in _code_cells(workbook):
+        source = cell.source
+        if "stub" in cell.metadata.get("tags", []):
+            source = SOLUTIONS[_defined_function(source)]
+        printed = io.StringIO()
+        with contextlib.redirect_stdout(printed):
+            exec(compile(source, f"{workbook.name} cell", "exec"), namespace)
+        if re.search(r"print\(check_\w+\(", source):
+            checks += 1
+            assert "correct" in printed.getvalue(), f"{workbook.name}: {source!r} printed {printed.getvalue()!r}"
+    assert checks == sum(case[0] == workbook.name for case in CASES)
 
 
 def test_hint_must_be_a_whole_number():
@@ -447,18 +375,3 @@ def test_hint_must_be_a_whole_number():
         sensor_checks.check_minmax_bias(lambda m: m, hint=-1)
 
 
-@pytest.mark.parametrize("answer, message", [
-    # converted to radians, then handed to field.dipole_coefficients, which takes degrees
-    (lambda i, d, l: _solution("dipole_magnitude_range")(*np.radians([i, d, l])), "converted the angles to radians"),
-    # np.cos of degrees: the angles read as radians
-    (lambda i, d, l: _solution("dipole_magnitude_range")(*np.degrees([i, d, l])), "np.sin and np.cos take radians"),
-    (lambda i, d, l: _solution("dipole_magnitude_range")(i, d, l)[::-1], r"returned \(max, min\)"),
-])
-def test_the_dipole_check_points_the_right_way(answer, message):
-    with pytest.raises(ExerciseCheckError, match=message) as err:
-        field_checks.check_dipole_magnitude_range(answer)
-    if "radians" in message:
-        with pytest.raises(ExerciseCheckError) as hinted:
-            field_checks.check_dipole_magnitude_range(answer, hint=1)
-        direction = "pass them through unchanged" if "converted" in message else "Convert with np.radians"
-        assert direction in str(hinted.value) and direction not in str(err.value)

@@ -1,5 +1,6 @@
 """Shared machinery of the exercise checks: the error type, safe calls of the reader's code, the
-rules of what an answer may call, and the checks' graduated hints."""
+rules of what an answer may call, the checks' graduated hints, and the declared wrong answers
+(:class:`Mistake`) that the tests hold each check to."""
 
 from __future__ import annotations
 
@@ -8,12 +9,13 @@ import inspect
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 __all__ = ["ExerciseCheckError", "exercise_check", "call", "run_answer", "as_array", "as_arrays", "as_number",
-           "as_numbers", "Forbidden", "Watched"]
+           "as_numbers", "Forbidden", "Watched", "Mistake", "Accepted"]
 
 
 class ExerciseCheckError(AssertionError):
@@ -250,3 +252,48 @@ def run_answer(fn: Callable[..., Any], *args: Any) -> Any:
     error.__cause__ = failure.__cause__
     error.__suppress_context__ = True
     raise error
+
+
+@dataclass(frozen=True)
+class Mistake:
+    """A plausible wrong answer to an exercise, and what its check must say about it.
+
+    Each check module lists its mistakes in ``MISTAKES``; the tests run every one through its
+    check and require an :class:`ExerciseCheckError` whose message matches ``message`` (a regular
+    expression). Give the wrong answer either as ``answer`` (a function of the exercise's
+    arguments) or as ``derive``: a function of the right answer (the book's solution, which the
+    tests pass in) that returns the wrong one, such as ``lambda right: lambda x, y: right(x, y)[::-1]``,
+    so that the solution is typed once, in the book. ``hint_says``, if given, is text that the
+    first message must not contain and the last hint must (the hints are graduated).
+
+    >>> Mistake("check_minmax_bias", "forget the `return`", answer=lambda m: None).check
+    'check_minmax_bias'
+    """
+
+    check: str
+    message: str
+    answer: Callable[..., Any] | None = None
+    derive: Callable[[Callable[..., Any]], Callable[..., Any]] | None = None
+    hint_says: str | None = None
+
+    def __post_init__(self) -> None:
+        if (self.answer is None) == (self.derive is None):
+            raise TypeError(f"Mistake for {self.check}: give exactly one of answer= and derive=")
+
+    def wrong_answer(self, right: Callable[..., Any] | None) -> Callable[..., Any]:
+        """The wrong answer itself, built from ``right`` (the reference solution) where needed."""
+        if self.answer is not None:
+            return self.answer
+        if right is None:
+            raise TypeError(f"Mistake for {self.check} is derived from the solution; pass it")
+        return self.derive(right)  # type: ignore[misc]
+
+
+@dataclass(frozen=True)
+class Accepted:
+    """An answer other than the book's that the check must accept (``derive`` as in :class:`Mistake`),
+    listed in a check module's ``ACCEPTED``: a free sign, another valid route."""
+
+    check: str
+    derive: Callable[[Callable[..., Any]], Callable[..., Any]]
+    why: str = ""

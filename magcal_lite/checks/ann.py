@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from magcal_lite import ann_calibration, heading
-from magcal_lite.checks._common import ExerciseCheckError, as_array, as_arrays, call, exercise_check
+from magcal_lite.checks._common import ExerciseCheckError, Mistake, as_array, as_arrays, call, exercise_check
 
 __all__ = ["check_tanh_derivative", "check_tanh_layer_backward", "check_nonlinear_distortion"]
 
@@ -145,3 +145,38 @@ def check_nonlinear_distortion(fn: Callable[..., Any]) -> str:
             "loses information (it folds the circle or is too rough) and no smooth network can undo it. Keep it one-to-one and smooth."
         )
     return f"nonlinear_distortion: correct (affine fit leaves {affine:.2f} deg RMS, a cubic fit {poly:.3f} deg)."
+
+
+def _layer(phi_in: np.ndarray, w: np.ndarray, b: np.ndarray, alpha: float, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The layer's output f and its local gradient g * alpha * (1 - f^2), for the wrong answers below."""
+    f = np.tanh(alpha * (phi_in @ w + b))
+    return f, g * alpha * (1 - f**2)
+
+
+# Plausible wrong answers, each with what its check must say (the tests run every one).
+MISTAKES = (
+    Mistake("check_tanh_derivative", "misses a factor: the slope", lambda n, a: 1 - np.tanh(a * n) ** 2),
+    Mistake("check_tanh_derivative", "a power is missing", lambda n, a: a * (1 - np.tanh(a * n))),
+    Mistake("check_tanh_derivative", "evaluated at n, not at", lambda n, a: a * (1 - np.tanh(n) ** 2)),
+    Mistake("check_tanh_derivative", "sigmoid's derivative", lambda n, a: a * np.tanh(a * n) * (1 - np.tanh(a * n))),
+    Mistake("check_tanh_derivative", "off by up to", lambda n, a: a / np.cosh(n)),
+    Mistake("check_tanh_derivative", "forget the `return`", lambda n, a: None),
+    Mistake("check_tanh_layer_backward", "misses the activation's derivative", lambda p, w, b, a, g: (p.T @ g, g.sum(0), g @ w.T)),
+    Mistake("check_tanh_layer_backward", "misses the slope",
+            lambda p, w, b, a, g: (p.T @ (g * (1 - _layer(p, w, b, a, g)[0] ** 2)), g.sum(0), g @ w.T)),
+    Mistake("check_tanh_layer_backward", "wrong sign", derive=lambda right: lambda p, w, b, a, g: tuple(-v for v in right(p, w, b, a, g))),
+    Mistake("check_tanh_layer_backward", "averages over the samples",
+            derive=lambda right: lambda p, w, b, a, g: (right(p, w, b, a, g)[0], _layer(p, w, b, a, g)[1].mean(0),
+                                                        right(p, w, b, a, g)[2])),
+    Mistake("check_tanh_layer_backward", "grad_phi_in disagrees",
+            derive=lambda right: lambda p, w, b, a, g: (*right(p, w, b, a, g)[:2], g @ w.T)),
+    Mistake("check_tanh_layer_backward", "three arrays", derive=lambda right: lambda p, w, b, a, g: right(p, w, b, a, g)[:2]),
+    Mistake("check_tanh_layer_backward", "grad_phi_in returned shape", lambda p, w, b, a, g: (w, b, p.T)),
+    Mistake("check_tanh_layer_backward", "ZeroDivisionError", lambda *a: 1 / 0),
+    Mistake("check_nonlinear_distortion", r"nearly\) affine", lambda x, y: (0.9 * x + 0.1, 1.1 * y - 0.05)),
+    Mistake("check_nonlinear_distortion", r"nearly\) affine", lambda x, y: (x + 0.3 * y, y)),
+    Mistake("check_nonlinear_distortion", "loses information", lambda x, y: (x**2, y**2)),
+    Mistake("check_nonlinear_distortion", "loses information", lambda x, y: (np.abs(x), y)),
+    Mistake("check_nonlinear_distortion", "must be finite", lambda x, y: (np.full_like(x, np.inf), y)),
+    Mistake("check_nonlinear_distortion", "two arrays", lambda x, y: np.stack([x, y])),
+)

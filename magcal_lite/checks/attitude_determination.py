@@ -9,7 +9,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from magcal_lite import attitude_determination as ad
-from magcal_lite.checks._common import ExerciseCheckError, Forbidden, as_array, call, exercise_check
+from magcal_lite.checks._common import ExerciseCheckError, Forbidden, Mistake, as_array, call, exercise_check
 
 __all__ = ["check_optimal_quaternion"]
 
@@ -81,3 +81,41 @@ def check_optimal_quaternion(fn: Callable[..., Any]) -> str:
                                      "Build K from B = sum w_i b_i r_i^T, sigma = tr B, z = sum w_i b_i x r_i, and take"
                                      " the eigenvector of its largest eigenvalue.")
     return "optimal_quaternion: correct on noise-free, noisy and weighted problems, scalar last with q4 >= 0."
+
+
+def _davenport(b: np.ndarray, r: np.ndarray, w: np.ndarray, *, sign_of_sigma: float = -1.0) -> np.ndarray:
+    """Davenport's K by hand, or with S + sigma I in its upper-left block (``sign_of_sigma=+1``): a sign slip."""
+    B = np.einsum("k,ki,kj->ij", w, b, r)
+    K = np.zeros((4, 4))
+    K[:3, :3] = B + B.T + sign_of_sigma * np.trace(B) * np.eye(3)
+    K[:3, 3] = K[3, :3] = np.einsum("k,ki->i", w, np.cross(b, r))
+    K[3, 3] = np.trace(B)
+    return K
+
+
+def _top_scalar_positive(K: np.ndarray) -> np.ndarray:
+    q = np.linalg.eigh(K)[1][:, -1]
+    return q if q[3] >= 0 else -q
+
+
+# Plausible wrong answers, each with what its check must say (the tests run every one).
+MISTAKES = (
+    Mistake("check_optimal_quaternion", "forget the `return`", lambda b, r, w: None),
+    Mistake("check_optimal_quaternion", "shape", derive=lambda right: lambda b, r, w: right(b, r, w)[:3]),
+    Mistake("check_optimal_quaternion", "unit quaternion", derive=lambda right: lambda b, r, w: 2 * right(b, r, w)),
+    Mistake("check_optimal_quaternion", "scalar first", derive=lambda right: lambda b, r, w: np.roll(right(b, r, w), 1)),
+    Mistake("check_optimal_quaternion", "wrong sign", derive=lambda right: lambda b, r, w: -right(b, r, w)),
+    Mistake("check_optimal_quaternion", "inverse rotation", derive=lambda right: lambda b, r, w: right(b, r, w) * [-1, -1, -1, 1]),
+    Mistake("check_optimal_quaternion", "smallest eigenvalue", lambda b, r, w: np.linalg.eigh(_davenport(b, r, w))[1][:, 0]),
+    Mistake("check_optimal_quaternion", "ignores the weights", derive=lambda right: lambda b, r, w: right(b, r, np.ones(len(w)))),
+    Mistake("check_optimal_quaternion", "calls ad.q_method, which this exercise rules out", lambda b, r, w: ad.q_method(b, r, w)),
+    Mistake("check_optimal_quaternion", "calls ad.wahba_svd, which this exercise rules out", lambda b, r, w: ad.wahba_svd(b, r, w)),
+    Mistake("check_optimal_quaternion", "calls ad.davenport_matrix",
+            lambda b, r, w: _top_scalar_positive(ad.davenport_matrix(b, r, w))),
+    Mistake("check_optimal_quaternion", "calls scipy's Rotation.align_vectors",
+            lambda b, r, w: Rotation.align_vectors(b, r, w)[0].as_quat()),
+    Mistake("check_optimal_quaternion", r"returned a list; it must return a NumPy array of shape \(4,\)",
+            derive=lambda right: lambda b, r, w: list(right(b, r, w))),
+    Mistake("check_optimal_quaternion", "sign of sigma", lambda b, r, w: _top_scalar_positive(_davenport(b, r, w, sign_of_sigma=1.0))),
+    Mistake("check_optimal_quaternion", "not the optimal quaternion", lambda b, r, w: np.array([0.0, 0.0, 0.0, 1.0])),
+)

@@ -9,7 +9,7 @@ import numpy as np
 import scipy.stats
 
 from magcal_lite import comparison
-from magcal_lite.checks._common import ExerciseCheckError, Forbidden, as_array, call, exercise_check
+from magcal_lite.checks._common import ExerciseCheckError, Forbidden, Mistake, as_array, call, exercise_check
 
 __all__ = ["check_paired_z", "check_noise_rerun"]
 
@@ -94,3 +94,44 @@ def check_noise_rerun(fn: Callable[..., Any]) -> str:
             " (comparison.simulate_estimation(setup, n_trials, rng)), not with numbers of your own.")
     return (f"rmse_over_crlb: correct (about {results[0.05].mean():.2f} at 0.05 G and {results[quiet].mean():.2f}"
             f" at {quiet} G).")
+
+
+def _rmse_ratio(sigma_m: float, n_trials: int, rng: np.random.Generator, *, attitude: str = "GYRO+LS",
+                bound_sigma: float | None = None, ratio: bool = True) -> np.ndarray:
+    """RMSE over the bound with one slip at a time: the attitude fed in, the bound's sigma_m, no division."""
+    setup = comparison.EstimationSetup(magnetometer_std_G=sigma_m)
+    data = comparison.simulate_estimation(setup, n_trials, rng)
+    est = comparison.ls_bias(data, comparison.method_attitudes(data, attitude))
+    rmse = np.sqrt(np.mean((est - np.array(setup.true_bias_G)) ** 2, axis=0))
+    if not ratio:
+        return rmse
+    sig = sigma_m if bound_sigma is None else bound_sigma
+    return rmse / comparison.crlb_sd(comparison.EstimationSetup(magnetometer_std_G=sig))
+
+
+def _unpaired_z(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    ea, eb = (a - t) ** 2, (b - t) ** 2
+    return (ea.mean(0) - eb.mean(0)) / np.sqrt(ea.var(0, ddof=1) / len(a) + eb.var(0, ddof=1) / len(a))
+
+
+# Plausible wrong answers, each with what its check must say (the tests run every one).
+MISTAKES = (
+    Mistake("check_paired_z", "sign is reversed", derive=lambda right: lambda a, b, t: -right(a, b, t)),
+    Mistake("check_paired_z", "unpaired", _unpaired_z),
+    Mistake("check_paired_z", "compared the estimates a - b",
+            lambda a, b, t: (a - b).mean(0) / ((a - b).std(0, ddof=1) / np.sqrt(len(a)))),
+    Mistake("check_paired_z", "shape", derive=lambda right: lambda a, b, t: right(a, b, t)[:2]),
+    Mistake("check_paired_z", "constant factor 2 on every axis", derive=lambda right: lambda a, b, t: 2 * right(a, b, t)),
+    Mistake("check_paired_z", "the z-scores are wrong", lambda a, b, t: np.ones(3), hint_says="sd(d, ddof=1)"),
+    Mistake("check_paired_z", "calls magcal_lite.comparison.paired_difference, which this exercise rules out",
+            lambda a, b, t: comparison.paired_difference(a, b, t).z),
+    Mistake("check_paired_z", "calls scipy.stats.ttest_rel, which this exercise rules out",
+            lambda a, b, t: scipy.stats.ttest_rel((a - t) ** 2, (b - t) ** 2).statistic),
+    Mistake("check_noise_rerun", "divide by the CRLB", lambda s, n, rng: _rmse_ratio(s, n, rng, ratio=False)),
+    Mistake("check_noise_rerun", "does not change with sigma_m", lambda s, n, rng: _rmse_ratio(0.05, n, rng)),
+    Mistake("check_noise_rerun", "same sigma_m", lambda s, n, rng: _rmse_ratio(s, n, rng, bound_sigma=0.05)),
+    Mistake("check_noise_rerun", "measured angles", lambda s, n, rng: _rmse_ratio(s, n, rng, attitude="truth")),
+    Mistake("check_noise_rerun", "forget the `return`", lambda s, n, rng: None),
+    Mistake("check_noise_rerun", "another random generator gave the very same ratios",
+            lambda s, n, rng: np.ones(3) if s == 0.05 else np.full(3, 1.7)),
+)

@@ -9,7 +9,7 @@ import numpy as np
 import scipy.linalg
 
 from magcal_lite import attitude
-from magcal_lite.checks._common import ExerciseCheckError, Forbidden, Watched, as_array, call, exercise_check
+from magcal_lite.checks._common import ExerciseCheckError, Forbidden, Mistake, Watched, as_array, call, exercise_check
 
 __all__ = ["check_psi_row", "check_nees", "check_ekf2_spread"]
 
@@ -130,3 +130,75 @@ def check_ekf2_spread(fn: Callable[..., Any]) -> str:
             " (comparison.simulate_estimation(setup, n_trials, rng)), not with numbers of your own.")
     return (f"ekf2_spread: correct ({got['deg'][0]:.4f} G along x in degrees, {got['rad'][0]:.4f} G in radians, against"
             f" a bound of {bound[0]:.4f} G).")
+
+
+def _psi_row(x: Any, dt: float, *, one: float = 1.0, factor: float | None = None,
+             phi_term: Callable[[float, float], float] | None = None) -> np.ndarray:
+    """The yaw row with one slip at a time: the diagonal's 1, the factor dt, the phi entry."""
+    phi, _, psi, wx, wy, _ = x
+    across = wx * np.sin(psi) + wy * np.cos(psi)
+    along = wx * np.cos(psi) - wy * np.sin(psi)
+    step = dt if factor is None else factor
+    d_phi = across / np.cos(phi) ** 2 if phi_term is None else phi_term(phi, across)
+    return np.array([step * d_phi, 0.0, one + step * np.tan(phi) * along,
+                     step * np.tan(phi) * np.sin(psi), step * np.tan(phi) * np.cos(psi), step])
+
+
+def _spread(sigma_unit: str, n_trials: int, rng: np.random.Generator, *, method: str = "EKF2+LS",
+            sigma_m: float | None = None, stat: str = "sd") -> np.ndarray:
+    """The spread of one method's bias estimates, with one slip at a time: method, sigma_m, sd or standard error."""
+    from magcal_lite import comparison
+
+    changes = {} if sigma_m is None else {"magnetometer_std_G": sigma_m}
+    setup = comparison.EstimationSetup.table("5.2", sigma_unit=sigma_unit, **changes)
+    data = comparison.simulate_estimation(setup, n_trials, rng)
+    est = comparison.ls_bias(data, comparison.method_attitudes(data, method))
+    return est.std(axis=0, ddof=1) if stat == "sd" else est.std(axis=0, ddof=1) / np.sqrt(n_trials)
+
+
+def _own_numbers(sigma_unit: str, n_trials: int, rng: np.random.Generator) -> np.ndarray:
+    """The bound in degrees, ten times it in radians: right-looking numbers that ignore the rng."""
+    from magcal_lite import comparison
+
+    bound = comparison.crlb_sd(comparison.EstimationSetup.table("5.2"))
+    return bound.copy() if sigma_unit == "deg" else 10 * bound
+
+
+def _quadratic_form(e: Any, C: Any) -> np.ndarray:
+    return np.einsum("...i,...ij,...j->...", e, C, e)
+
+
+# Plausible wrong answers, each with what its check must say (the tests run every one).
+MISTAKES = (
+    Mistake("check_psi_row", "off by exactly 1", lambda x, dt: _psi_row(x, dt, one=0.0)),
+    Mistake("check_psi_row", "factor dt", lambda x, dt: _psi_row(x, dt, factor=1.0)),
+    Mistake("check_psi_row", "phi entry", lambda x, dt: _psi_row(x, dt, phi_term=lambda phi, a: a / np.cos(phi))),
+    Mistake("check_psi_row", "phi entry", lambda x, dt: _psi_row(x, dt, phi_term=lambda phi, a: a * np.tan(phi))),
+    Mistake("check_psi_row", "omega_x", derive=lambda right: lambda x, dt: right(x, dt) * np.r_[1, 1, 1, -1, 1, 1]),
+    Mistake("check_psi_row", "shape", derive=lambda right: lambda x, dt: right(x, dt)[:5]),
+    Mistake("check_psi_row", "forget the `return`", lambda x, dt: None),
+    Mistake("check_psi_row", "IndexError", lambda x, dt: x[99]),
+    Mistake("check_psi_row", "the entries for phi, theta, psi, omega_x, omega_y, omega_z are wrong", lambda x, dt: np.ones(6),
+            hint_says="tan(phi) (wx sin psi"),
+    Mistake("check_psi_row", "calls magcal_lite.attitude.jacobian, which this exercise rules out",
+            lambda x, dt: attitude.jacobian(x, attitude.AttitudeParams(time_step_s=dt))[2]),
+    Mistake("check_nees", r"e\^T P e", lambda e, P: _quadratic_form(e, P)),
+    Mistake("check_nees", "diagonal", lambda e, P: np.sum(np.asarray(e) ** 2 / np.diagonal(P, axis1=-2, axis2=-1), axis=-1)),
+    Mistake("check_nees", "square root", derive=lambda right: lambda e, P: np.sqrt(right(e, P))),
+    Mistake("check_nees", "values are off", derive=lambda right: lambda e, P: 2 * right(e, P), hint_says="np.linalg.solve"),
+    Mistake("check_nees", "shape", derive=lambda right: lambda e, P: right(e, P)[..., None] * np.ones(2)),
+    Mistake("check_nees", "one error vector",
+            derive=lambda right: lambda e, P: np.atleast_1d(right(e, P)) if np.ndim(e) == 1 else right(e, P)),
+    Mistake("check_nees", r"you formed P\^-1", lambda e, P: _quadratic_form(e, np.linalg.inv(P))),
+    Mistake("check_nees", r"you formed P\^-1 \(np.linalg.pinv\)", lambda e, P: _quadratic_form(e, np.linalg.pinv(P))),
+    Mistake("check_nees", r"you formed P\^-1 \(scipy.linalg.inv\)", lambda e, P: _quadratic_form(e, scipy.linalg.inv(P))),
+    # numpy's matrix_power(P, -1) calls its own bound inv
+    Mistake("check_nees", r"you formed P\^-1 \(np.linalg.inv\)", lambda e, P: _quadratic_form(e, np.linalg.matrix_power(P, -1))),
+    Mistake("check_nees", "raised ZeroDivisionError", lambda e, P: 1 / 0),
+    Mistake("check_ekf2_spread", "does not depend on sigma_unit", derive=lambda right: lambda u, n, rng: right("deg", n, rng)),
+    Mistake("check_ekf2_spread", "EKF2's attitude", lambda u, n, rng: _spread(u, n, rng, method="GYRO+LS")),
+    Mistake("check_ekf2_spread", "far below", lambda u, n, rng: _spread(u, n, rng, stat="se")),
+    Mistake("check_ekf2_spread", "about as much as the bound", lambda u, n, rng: _spread(u, n, rng, sigma_m=0.05)),
+    Mistake("check_ekf2_spread", "forget the `return`", lambda u, n, rng: None),
+    Mistake("check_ekf2_spread", "another random generator gave the very same spread", _own_numbers),
+)

@@ -11,7 +11,7 @@ import datetime as _dt
 
 from magcal_lite import field, heading
 from magcal_lite.checks._common import (ExerciseCheckError, Forbidden, as_array, as_arrays, as_number, as_numbers, call,
-                                        exercise_check)
+                                        Mistake, exercise_check)
 
 __all__ = ["check_heading_atan2", "check_dipole_magnitude_range", "check_fit_horizontal_ellipse", "check_nondipole_fraction"]
 
@@ -172,3 +172,42 @@ def check_nondipole_fraction(fn: Callable[..., Any]) -> str:
                                      "Subtract the max_degree=1 field from the full one, sample by sample, before"
                                      " taking any magnitude.")
     return "nondipole_fraction: correct for three orbits and a second date."
+
+
+def _ignores_the_date(altitude_km: float, inclination_deg: float, date: _dt.datetime) -> float:
+    """Right for each orbit, but always at the check's first date."""
+    return _nondipole_fraction(altitude_km, inclination_deg, _dt.datetime(2025, 1, 1))
+
+
+# Plausible wrong answers, each with what its check must say (the tests run every one).
+MISTAKES = (
+    Mistake("check_heading_atan2", "expected 90", lambda x, y: np.degrees(np.arctan2(y, x)) % 360,
+            hint_says="atan2(-myh, mxh)"),
+    Mistake("check_heading_atan2", "wrap negative", lambda x, y: np.degrees(np.arctan2(-np.asarray(y), x))),
+    Mistake("check_heading_atan2", "ZeroDivisionError", lambda x, y: 1 / 0),
+    # a tiny negative angle % 360 rounds to 360.0: the edge the check must catch
+    Mistake("check_heading_atan2", r"outside \[0, 360\)", lambda x, y: np.degrees(np.arctan2(-np.asarray(y), x)) % 360),
+    Mistake("check_heading_atan2", "returned nan: it must be finite", lambda x, y: np.full(np.shape(x), np.nan)),
+    Mistake("check_heading_atan2", "calls magcal_lite.heading.heading_deg, which this exercise rules out",
+            lambda x, y: heading.heading_deg(x, y)),
+    Mistake("check_heading_atan2", "calls magcal_lite.heading.heading_quadrant_table_deg, which this exercise rules out",
+            lambda x, y: heading.heading_quadrant_table_deg(x, y)),
+    Mistake("check_dipole_magnitude_range", "field's range", lambda i, d, l: (1.0, 2.0)),
+    Mistake("check_dipole_magnitude_range", r"must return 2 numbers \(min, max\)", lambda i, d, l: 1.0),
+    # converted to radians, then handed to field.dipole_coefficients, which takes degrees
+    Mistake("check_dipole_magnitude_range", "converted the angles to radians",
+            derive=lambda right: lambda i, d, l: right(*np.radians([i, d, l])), hint_says="pass them through unchanged"),
+    # np.cos of degrees: the angles read as radians
+    Mistake("check_dipole_magnitude_range", "np.sin and np.cos take radians",
+            derive=lambda right: lambda i, d, l: right(*np.degrees([i, d, l])), hint_says="Convert with np.radians"),
+    Mistake("check_dipole_magnitude_range", r"returned \(max, min\)", derive=lambda right: lambda i, d, l: right(i, d, l)[::-1]),
+    Mistake("check_fit_horizontal_ellipse", "mid-range",
+            lambda x, y: (np.array([(x.max() + x.min()) / 2, (y.max() + y.min()) / 2]), np.ones(2))),
+    Mistake("check_fit_horizontal_ellipse", "mean of the readings", lambda x, y: (np.array([x.mean(), y.mean()]), np.ones(2))),
+    Mistake("check_fit_horizontal_ellipse", "centre .* is not", lambda x, y: (np.zeros(2), np.array([0.144, 0.186]))),
+    Mistake("check_fit_horizontal_ellipse", "centre returned shape", lambda x, y: (np.zeros(3), np.ones(2))),
+    Mistake("check_nondipole_fraction", "too high", lambda a, i, d: 0.5),
+    Mistake("check_nondipole_fraction", "ratio of rms values", lambda a, i, d: 3000.0),
+    Mistake("check_nondipole_fraction", "10.00% too high", derive=lambda right: lambda a, i, d: 1.1 * right(a, i, d)),
+    Mistake("check_nondipole_fraction", r"on 2030-01-01 \(use the date passed in\)", _ignores_the_date),
+)

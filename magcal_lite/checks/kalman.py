@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from magcal_lite.checks._common import ExerciseCheckError, as_number, as_numbers, call, exercise_check
+from magcal_lite.checks._common import ExerciseCheckError, Mistake, as_number, as_numbers, call, exercise_check
 from magcal_lite.kalman import nis_bounds
 
 __all__ = ["check_scalar_kalman_step", "check_steady_state_gain", "check_r_verdict"]
@@ -130,3 +130,40 @@ def check_r_verdict(fn: Callable[..., Any]) -> str:
             " verdict its bounds give.",
             "Compare the mean of the finite values with nis_bounds(m, number of finite values).")
     return "r_verdict: correct."
+
+
+def _mean_verdict(values: Any, m: int, count: int | None) -> str:
+    """A verdict from ``np.mean`` of ``values`` and the bounds of ``count`` values (all of them if None)."""
+    values = np.asarray(values)
+    bounds = nis_bounds(m, values.size if count is None else count)
+    mean = np.mean(values)
+    return "R too small" if mean > bounds.upper else "R too large" if mean < bounds.lower else "consistent"
+
+
+_SWAP = {"R too small": "R too large", "R too large": "R too small"}
+
+# Plausible wrong answers, each with what its check must say (the tests run every one).
+MISTAKES = (
+    Mistake("check_scalar_kalman_step", "process noise", derive=lambda right: lambda x, p, z, q, r: right(x, p, z, 0.0, r)),
+    Mistake("check_scalar_kalman_step", "the wrong way round", lambda x, p, z, q, r: (x + r / (p + q + r) * (z - x), p)),
+    Mistake("check_scalar_kalman_step", "updated before predicting",
+            lambda x, p, z, q, r: (x + p / (p + r) * (z - x), (1 - p / (p + r)) * p + q)),
+    Mistake("check_scalar_kalman_step", "the new estimate is wrong for x=", lambda x, p, z, q, r: (z, p),
+            hint_says="K = p-/(p- + r)"),
+    Mistake("check_scalar_kalman_step", "forget the `return`", lambda x, p, z, q, r: None),
+    Mistake("check_scalar_kalman_step", r"must return 2 numbers \(x_new, p_new\)", lambda x, p, z, q, r: x),
+    Mistake("check_steady_state_gain", "covariance", lambda q, r: (q + np.sqrt(q * q + 4 * q * r)) / 2),
+    Mistake("check_steady_state_gain", "negative root",
+            lambda q, r: (lambda p: p / (p + r))((q - np.sqrt(q * q + 4 * q * r)) / 2)),
+    Mistake("check_steady_state_gain", "not the steady-state gain", lambda q, r: q / (q + r), hint_says="positive root"),
+    Mistake("check_steady_state_gain", "returned a list; it must return one number", lambda q, r: [1.0, 2.0]),
+    Mistake("check_r_verdict", "swapped", derive=lambda right: lambda v, m: _SWAP.get(right(v, m), "consistent")),
+    Mistake("check_r_verdict", "time average",
+            lambda v, m: _mean_verdict(np.asarray(v)[np.isfinite(v)], m, count=1)),
+    Mistake("check_r_verdict", "counted the gap's NaN as zeros", derive=lambda right: lambda v, m: right(np.nan_to_num(v), m)),
+    # np.mean over a series with a gap is NaN: every comparison fails and "consistent" comes back
+    Mistake("check_r_verdict", "skip the NaN", lambda v, m: _mean_verdict(v, m, count=None)),
+    Mistake("check_r_verdict", "must return", lambda v, m: "ok"),
+    Mistake("check_r_verdict", "forget the `return`", lambda v, m: None),
+    Mistake("check_r_verdict", "ZeroDivisionError", lambda v, m: 1 / 0),
+)

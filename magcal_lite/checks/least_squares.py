@@ -10,7 +10,7 @@ import scipy.linalg
 import scipy.stats
 
 from magcal_lite import field, lsq
-from magcal_lite.checks._common import ExerciseCheckError, Forbidden, as_array, as_numbers, call, exercise_check
+from magcal_lite.checks._common import Accepted, ExerciseCheckError, Forbidden, Mistake, as_array, as_numbers, call, exercise_check
 
 __all__ = ["check_line_by_normal_equations", "check_bias_by_residual_mean", "check_weakest_bias_direction"]
 
@@ -128,3 +128,65 @@ def check_weakest_bias_direction(fn: Callable[..., Any]) -> str:
         raise ExerciseCheckError(f"for a field of varying magnitude that is not the weakest direction.{hint}",
                                  "Only the field's directions carry information without attitude.")
     return "weakest_bias_direction: correct on a planar sweep, a tilted body and a cone of varying magnitude."
+
+
+def _slope_without_n(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """The slope with the sums' factors n dropped, and no intercept."""
+    n = x.size
+    return 0.0, (np.sum(x * y) - np.sum(x) * np.sum(y)) / (n * np.sum(x * x))
+
+
+def _unit_rows(B: Any) -> np.ndarray:
+    B = np.asarray(B)
+    return B / np.linalg.norm(B, axis=1, keepdims=True)
+
+
+def _design(x: np.ndarray) -> np.ndarray:
+    return np.column_stack([np.ones_like(x), x])
+
+
+# Plausible wrong answers, each with what its check must say (the tests run every one).
+MISTAKES = (
+    Mistake("check_line_by_normal_equations", "sign printed",
+            derive=lambda right: lambda x, y: (np.mean(y) + right(x, y)[1] * np.mean(x), right(x, y)[1])),
+    Mistake("check_line_by_normal_equations", r"\(b, a\)", derive=lambda right: lambda x, y: tuple(right(x, y))[::-1]),
+    Mistake("check_line_by_normal_equations", "slope",
+            lambda x, y: (0.0, (np.sum(x * y) - np.sum(x) * np.sum(y)) / (np.sum(x * x) - np.sum(x) ** 2))),
+    Mistake("check_line_by_normal_equations", "slope", _slope_without_n, hint_says="n sum xy"),
+    Mistake("check_line_by_normal_equations", "intercept", derive=lambda right: lambda x, y: (right(x, y)[0] + 0.1, right(x, y)[1])),
+    Mistake("check_line_by_normal_equations", "forget the `return`", lambda x, y: None),
+    Mistake("check_line_by_normal_equations", r"slope is wrong for data set 1 \(its sign is wrong\)",
+            derive=lambda right: lambda x, y: (right(x, y)[0], -right(x, y)[1])),
+    Mistake("check_line_by_normal_equations", r"2 numbers \(a, b\)", lambda x, y: [1.0, 2.0, 3.0]),
+    Mistake("check_line_by_normal_equations", "calls magcal_lite.lsq.fit_line, which this exercise rules out",
+            lambda x, y: tuple(lsq.fit_line(x, y))),
+    Mistake("check_line_by_normal_equations", "calls np.polyfit, which this exercise rules out",
+            lambda x, y: tuple(np.polyfit(x, y, 1)[::-1])),
+    Mistake("check_line_by_normal_equations", "calls np.linalg.lstsq, which this exercise rules out",
+            lambda x, y: tuple(np.linalg.lstsq(_design(x), y, rcond=None)[0])),
+    Mistake("check_line_by_normal_equations", "calls np.linalg.pinv, which this exercise rules out",
+            lambda x, y: tuple(np.linalg.pinv(_design(x)) @ y)),
+    Mistake("check_line_by_normal_equations", "calls scipy.linalg.lstsq, which this exercise rules out",
+            lambda x, y: tuple(scipy.linalg.lstsq(_design(x), y)[0])),
+    Mistake("check_line_by_normal_equations", "calls scipy.stats.linregress, which this exercise rules out",
+            lambda x, y: (lambda fit: (fit.intercept, fit.slope))(scipy.stats.linregress(x, y))),
+    Mistake("check_bias_by_residual_mean", r"returned a list; it must return a NumPy array of shape \(3,\)",
+            derive=lambda right: lambda m, A, M: list(right(m, A, M))),
+    Mistake("check_bias_by_residual_mean", "transpose of each A_k",
+            lambda m, A, M: (np.asarray(m) - np.einsum("kji,kj->ki", A, M)).mean(axis=0)),
+    Mistake("check_bias_by_residual_mean", "without rotating", lambda m, A, M: (np.asarray(m) - M).mean(axis=0)),
+    Mistake("check_bias_by_residual_mean", "divides by n",
+            lambda m, A, M: (np.asarray(m) - np.einsum("kij,kj->ki", A, M)).sum(axis=0)),
+    Mistake("check_bias_by_residual_mean", "off by up to", lambda m, A, M: np.zeros(3)),
+    Mistake("check_bias_by_residual_mean", "shape", lambda m, A, M: np.zeros(4)),
+    Mistake("check_weakest_bias_direction", "normalise", lambda B: np.linalg.eigh(np.asarray(B).T @ B)[1][:, 0]),
+    Mistake("check_weakest_bias_direction", "unit vector", derive=lambda right: lambda B: 2 * right(B)),
+    Mistake("check_weakest_bias_direction", "it is the strongest",
+            lambda B: np.linalg.eigh(_unit_rows(B).T @ _unit_rows(B))[1][:, -1]),
+    Mistake("check_weakest_bias_direction", "tilted body", lambda B: np.array([0.0, 1.0, 0.0])),
+)
+
+# Answers other than the book's that the checks must accept.
+ACCEPTED = (
+    Accepted("check_weakest_bias_direction", lambda right: lambda B: -right(B), why="a direction's sign is free"),
+)

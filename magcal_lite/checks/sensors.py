@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from magcal_lite.checks._common import ExerciseCheckError, Forbidden, as_array, as_arrays, call, exercise_check
+from magcal_lite.checks._common import ExerciseCheckError, Forbidden, Mistake, as_array, as_arrays, call, exercise_check
 from magcal_lite import sensors
 
 __all__ = ["check_undo_bias_and_scale", "check_minmax_bias", "check_fit_twelve_parameters"]
@@ -107,3 +107,29 @@ def check_fit_twelve_parameters(fn: Callable[..., Any]) -> str:
                                  "Use every sample, by least squares, not just enough of them to solve exactly.")
     recovered = np.linalg.solve(t_got, (measured - b_got).T).T
     return f"fit_twelve_parameters: correct (the inverse returns the true field to {np.abs(recovered - true).max():.1e})."
+
+
+# Plausible wrong answers, each with what its check must say (the tests run every one).
+MISTAKES = (
+    Mistake("check_undo_bias_and_scale", "order of the two steps is reversed", lambda m, b, s: np.asarray(m) / s - b),
+    Mistake("check_undo_bias_and_scale", "multiplied", lambda m, b, s: (np.asarray(m) - b) * s),
+    Mistake("check_undo_bias_and_scale", "forget the `return`", lambda m, b, s: None),
+    Mistake("check_undo_bias_and_scale", "shape", lambda m, b, s: np.asarray(m)[:, :2]),
+    Mistake("check_undo_bias_and_scale", "off the true one", lambda m, b, s: np.asarray(m) - b, hint_says="B = (m - b)/s"),
+    Mistake("check_undo_bias_and_scale", "second sensor: use the bias and scale passed in",
+            lambda m, b, s: (m - np.array([0.3, -0.2, 0.1])) / np.array([0.9, 1.1, 1.05])),
+    Mistake("check_undo_bias_and_scale", "calls magcal_lite.sensors.correct, which this exercise rules out",
+            lambda m, b, s: sensors.correct(m, sensors.SensorModel(bias=b, scale=s))),
+    Mistake("check_minmax_bias", "mean of the samples", lambda m: np.asarray(m).mean(axis=0)),
+    Mistake("check_minmax_bias", "off the true bias", lambda m: np.median(m, axis=0) + 0.1),
+    Mistake("check_minmax_bias", "second sensor: compute it from the readings passed in",
+            lambda m: np.array([0.12, -0.05, 0.02])),
+    Mistake("check_fit_twelve_parameters", "T returned shape", derive=lambda right: lambda m, b: right(m, b)[::-1]),
+    Mistake("check_fit_twelve_parameters", "transposed", derive=lambda right: lambda m, b: (right(m, b)[0].T, right(m, b)[1])),
+    Mistake("check_fit_twelve_parameters", "inverse map",
+            derive=lambda right: lambda m, b: (np.linalg.inv(right(m, b)[0]), right(m, b)[1])),
+    Mistake("check_fit_twelve_parameters", "no intercept",
+            lambda m, b: (np.linalg.lstsq(b, m, rcond=None)[0].T, np.zeros(3))),
+    Mistake("check_fit_twelve_parameters", "exact without noise, but far off",
+            derive=lambda right: lambda m, b: right(m[:13], b[:13])),
+)

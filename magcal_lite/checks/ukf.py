@@ -10,7 +10,7 @@ import filterpy.kalman
 import numpy as np
 
 from magcal_lite import ukf
-from magcal_lite.checks._common import ExerciseCheckError, Forbidden, as_arrays, call, exercise_check
+from magcal_lite.checks._common import ExerciseCheckError, Forbidden, Mistake, as_arrays, call, exercise_check
 from magcal_lite.ukf import merwe_weights, sigma_points, unscented_transform
 
 __all__ = ["check_sigma_weights", "check_unscented"]
@@ -106,3 +106,59 @@ def check_unscented(fn: Callable[..., Any]) -> str:
                                      "Points: mean, mean + L[:, i], mean - L[:, i], with L = cholesky(c^2 cov) (its"
                                      " columns, not its rows).", "c^2 = alpha^2 (n + kappa).")
     return "unscented: correct."
+
+
+def _weights(n: int, alpha: float, beta: float, kappa: float, *, outer: float = 0.5, centre_extra: bool = True,
+             centre: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Merwe's weights with one slip at a time: the outer weights, the centre weight, Wc[0]'s extra term."""
+    c2 = alpha**2 * (n + kappa)
+    Wm = np.full(2 * n + 1, outer / c2)
+    Wc = Wm.copy()
+    Wm[0] = 1 - n / c2 if centre is None else centre
+    Wc[0] = Wm[0] + (1 - alpha**2 + beta if centre_extra else 0.0)
+    return Wm, Wc
+
+
+def _unscented(g: Callable[[np.ndarray], Any], mean: Any, cov: Any, alpha: float = 1e-3, beta: float = 2.0,
+               kappa: float = 0.0, *, plain: bool = False, linearised: bool = False,
+               scale: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The transform with one slip at a time: a plain covariance, the linearised mean, the points' scale."""
+    mean = np.asarray(mean, dtype=float)
+    n = mean.size
+    Wm, Wc = _weights(n, alpha, beta, kappa)
+    c2 = alpha**2 * (n + kappa) if scale is None else scale
+    L = np.linalg.cholesky(c2 * np.asarray(cov))
+    X = np.vstack([mean, mean + L.T, mean - L.T])
+    Y = np.array([np.atleast_1d(g(x)) for x in X])
+    y = np.atleast_1d(g(mean)) if linearised else Wm @ Y
+    d = Y - y
+    P = np.cov(Y.T, bias=True).reshape(y.size, y.size) if plain else (Wc[:, None] * d).T @ d
+    return y, P
+
+
+# Plausible wrong answers, each with what its check must say (the tests run every one).
+MISTAKES = (
+    Mistake("check_sigma_weights", "twice too large", lambda n, a, b, k: _weights(n, a, b, k, outer=1.0)),
+    Mistake("check_sigma_weights", "centre weight of the mean", lambda n, a, b, k: _weights(n, a, b, k, centre=0.0)),
+    Mistake("check_sigma_weights", r"Wc\[0\] equals Wm\[0\]", lambda n, a, b, k: _weights(n, a, b, k, centre_extra=False)),
+    Mistake("check_sigma_weights", r"Wc\[0\] is",
+            derive=lambda right: lambda n, a, b, k: (right(n, a, b, k)[0], right(n, a, b, k)[1] + np.eye(2 * n + 1)[0])),
+    Mistake("check_sigma_weights", "must return two arrays", derive=lambda right: lambda n, a, b, k: right(n, a, b, k)[0]),
+    Mistake("check_sigma_weights", "shape", lambda n, a, b, k: (np.ones(2 * n), np.ones(2 * n))),
+    Mistake("check_sigma_weights", "do not sum to one", lambda n, a, b, k: (np.ones(2 * n + 1), np.ones(2 * n + 1)),
+            hint_says="1/(2 c^2)"),
+    Mistake("check_sigma_weights", "forget the `return`", lambda n, a, b, k: None),
+    Mistake("check_sigma_weights", "calls filterpy.kalman.MerweScaledSigmaPoints, which this exercise rules out",
+            lambda n, a, b, k: (lambda p: (p.Wm, p.Wc))(filterpy.kalman.MerweScaledSigmaPoints(n, a, b, k))),
+    Mistake("check_sigma_weights", "calls magcal_lite.ukf.merwe_weights, which this exercise rules out",
+            lambda n, a, b, k: tuple(ukf.merwe_weights(n, a, b, k))[:2]),
+    Mistake("check_unscented", "linearisation",
+            lambda g, m, c, a=1e-3, b=2.0, k=0.0: _unscented(g, m, c, a, b, k, linearised=True)),
+    Mistake("check_unscented", "plain covariance", lambda g, m, c, a=1e-3, b=2.0, k=0.0: _unscented(g, m, c, a, b, k, plain=True)),
+    Mistake("check_unscented", "the mean is wrong", lambda g, m, c, a=1e-3, b=2.0, k=0.0: _unscented(g, m, c, a, b, k, scale=1.0)),
+    Mistake("check_unscented", "must return two arrays", lambda g, m, c, a=1e-3, b=2.0, k=0.0: (np.zeros(1),)),
+    Mistake("check_unscented", "forget the `return`", lambda g, m, c, a=1e-3, b=2.0, k=0.0: None),
+    Mistake("check_unscented", "ZeroDivisionError", lambda g, m, c, a=1e-3, b=2.0, k=0.0: 1 / 0),
+    Mistake("check_unscented", "calls magcal_lite.ukf.sigma_points, which this exercise rules out",
+            lambda g, m, c, a=1e-3, b=2.0, k=0.0: ukf.sigma_points(m, c, None)),
+)
