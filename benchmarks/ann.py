@@ -1,7 +1,7 @@
 """Time the pieces of the neural-network chapter and print the results.
 
-Usage: ``python benchmarks/ann.py [--repeat N]``. Results are recorded in ``benchmarks/ann.md``;
-nothing here asserts a time. Measures: one backward pass of the 2-5-2 network on a 360-heading
+Usage: ``python benchmarks/ann.py [--runs N]`` (``--repeat N``, its old name, still works).
+Results are recorded in ``benchmarks/ann.md``; nothing here asserts a time. Measures: one backward pass of the 2-5-2 network on a 360-heading
 turn; training it (200 epochs, NumPy, and the torch twin); the closed-form least-squares fit of
 the same affine map; one correction by each; Table 5.1's ten trials by network and by least
 squares; 1000 affine fits by ``affine_lstsq`` and, for comparison, by the normal equations it
@@ -60,10 +60,11 @@ def normal_equations(x: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=5, help="runs per measurement (default 5)")
+    # --runs, as every benchmark names it; --repeat, its old name, is what benchmarks/ann.md records
+    parser.add_argument("--runs", "--repeat", dest="runs", type=int, default=5, help="runs per measurement (default 5)")
     args = parser.parse_args()
-    if args.repeat < 1:
-        parser.error("--repeat must be at least 1")
+    if args.runs < 1:
+        parser.error("--runs must be at least 1")
     rng = np.random.default_rng(0)
     example = cal.TrialParameters(*(ANN_EXAMPLE[k] for k in ("bias_x", "bias_y", "scale_x", "scale_y", "declination_deg")))
     data = cal.make_heading_data(example, rng)
@@ -77,20 +78,20 @@ def main() -> None:
     import torch  # noqa: F401  (imported once here, so the twin's time excludes the import)
 
     rows = {
-        "backward pass, 2-5-2, 360 samples": median_seconds(lambda: ann.backward(net, u, v), args.repeat, 200),
-        "train 2-5-2, 200 epochs (NumPy)": median_seconds(lambda: ann.train(net, u, v, epochs=200, learning_rate=0.05, momentum=0.9), args.repeat),
+        "backward pass, 2-5-2, 360 samples": median_seconds(lambda: ann.backward(net, u, v), args.runs, 200),
+        "train 2-5-2, 200 epochs (NumPy)": median_seconds(lambda: ann.train(net, u, v, epochs=200, learning_rate=0.05, momentum=0.9), args.runs),
         "train 2-5-2, 200 epochs (torch twin)": median_seconds(
-            lambda: ann.train_torch(net, u, v, epochs=200, learning_rate=0.05, momentum=0.9), args.repeat),
-        "least-squares affine fit, 360 samples": median_seconds(lambda: cal.affine_lstsq(data.measured, data.target), args.repeat, 200),
-        "one correction, trained network": median_seconds(lambda: st.invert(ann.forward(trained, sx.apply(one))), args.repeat, 2000),
-        "one correction, affine map": median_seconds(lambda: cal.apply_affine(one, a, c), args.repeat, 2000),
-        "Table 5.1, 10 trials, network": median_seconds(lambda: cal.run_trials(cal.table_5_1_parameters(), np.random.default_rng(1)), args.repeat),
+            lambda: ann.train_torch(net, u, v, epochs=200, learning_rate=0.05, momentum=0.9), args.runs),
+        "least-squares affine fit, 360 samples": median_seconds(lambda: cal.affine_lstsq(data.measured, data.target), args.runs, 200),
+        "one correction, trained network": median_seconds(lambda: st.invert(ann.forward(trained, sx.apply(one))), args.runs, 2000),
+        "one correction, affine map": median_seconds(lambda: cal.apply_affine(one, a, c), args.runs, 2000),
+        "Table 5.1, 10 trials, network": median_seconds(lambda: cal.run_trials(cal.table_5_1_parameters(), np.random.default_rng(1)), args.runs),
         "Table 5.1, 10 trials, least squares": median_seconds(
-            lambda: cal.run_trials(cal.table_5_1_parameters(), np.random.default_rng(1), method="lsq"), args.repeat),
+            lambda: cal.run_trials(cal.table_5_1_parameters(), np.random.default_rng(1), method="lsq"), args.runs),
         "1000 trials, least squares (run_trials)": median_seconds(
-            lambda: cal.run_trials(cal.draw_parameters(1000, np.random.default_rng(2)), np.random.default_rng(3), method="lsq"), args.repeat),
-        "1000 affine fits, affine_lstsq (lstsq each)": median_seconds(lambda: cal.affine_lstsq(many_x, many_t), args.repeat),
-        "1000 affine fits, normal equations (batched)": median_seconds(lambda: normal_equations(many_x, many_t), args.repeat),
+            lambda: cal.run_trials(cal.draw_parameters(1000, np.random.default_rng(2)), np.random.default_rng(3), method="lsq"), args.runs),
+        "1000 affine fits, affine_lstsq (lstsq each)": median_seconds(lambda: cal.affine_lstsq(many_x, many_t), args.runs),
+        "1000 affine fits, normal equations (batched)": median_seconds(lambda: normal_equations(many_x, many_t), args.runs),
     }
     for name, seconds in rows.items():
         print(f"{name:<46} {seconds * 1e3:12.3f} ms")

@@ -1,7 +1,7 @@
 """Measure the bias estimators of ``magcal_lite.lsq``: their spread against the Cramér-Rao bound
 over many trials, and their time per call.
 
-Usage: ``python benchmarks/lsq.py [--trials N] [--seed S]``. Results are recorded in
+Usage: ``python benchmarks/lsq.py [--trials N] [--seed S] [--runs N]``. Results are recorded in
 ``benchmarks/lsq.md``; nothing here asserts a time. The geometry is the least-squares chapter's:
 the thesis's quarter orbit (600 steps of 2.5 s from u = 1 deg, dipole field of eq. 2.1), a
 nadir-pointing body with 0.02 rad random attitude wander, the thesis's bias; eq. 5.4 in gauss
@@ -43,9 +43,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=2027)
+    parser.add_argument("--runs", type=int, default=7,
+                        help="timed calls per median (default 7; the batched calls get half as many)")
     args = parser.parse_args()
-    if args.trials < 2:
-        parser.error("--trials must be at least 2")
+    if args.trials < 2 or args.runs < 1:
+        parser.error("--trials must be at least 2 and --runs at least 1")
+    batched = max(1, args.runs // 2)
     rng = np.random.default_rng(args.seed)
     A, M_G, B_G = geometry(rng)
     n = M_G.shape[0]
@@ -91,16 +94,16 @@ def main() -> None:
     mt = sensors.measure(Bt, model, rng)
     Ht = np.linalg.norm(Mt, axis=1)
     timings = {
-        "estimate_bias, one run of 600": per_call_ms(lambda: lsq.estimate_bias(one_G, A, M_G, sigma_G)),
+        "estimate_bias, one run of 600": per_call_ms(lambda: lsq.estimate_bias(one_G, A, M_G, sigma_G), args.runs),
         f"estimate_bias, {args.trials} runs batched (per run)":
-            per_call_ms(lambda: lsq.estimate_bias(meas_G, A, M_G, sigma_G), 3) / args.trials,
-        "centred_bias, one run of 600": per_call_ms(lambda: lsq.centred_bias(one, H, sigma)),
+            per_call_ms(lambda: lsq.estimate_bias(meas_G, A, M_G, sigma_G), batched) / args.trials,
+        "centred_bias, one run of 600": per_call_ms(lambda: lsq.centred_bias(one, H, sigma), args.runs),
         "estimate_bias_attitude_independent, one run":
-            per_call_ms(lambda: lsq.estimate_bias_attitude_independent(one, H, sigma)),
+            per_call_ms(lambda: lsq.estimate_bias_attitude_independent(one, H, sigma), args.runs),
         f"estimate_bias_attitude_independent, {args.trials} batched (per run)":
-            per_call_ms(lambda: lsq.estimate_bias_attitude_independent(meas, H, sigma), 3) / args.trials,
-        "estimate_full_calibration, 2200 samples": per_call_ms(lambda: lsq.estimate_full_calibration(mt, Ht, sigma)),
-        "fit_ellipsoid, 2200 samples": per_call_ms(lambda: lsq.fit_ellipsoid(mt)),
+            per_call_ms(lambda: lsq.estimate_bias_attitude_independent(meas, H, sigma), batched) / args.trials,
+        "estimate_full_calibration, 2200 samples": per_call_ms(lambda: lsq.estimate_full_calibration(mt, Ht, sigma), args.runs),
+        "fit_ellipsoid, 2200 samples": per_call_ms(lambda: lsq.fit_ellipsoid(mt), args.runs),
     }
     print(f"\n{'call':<62}{'median [ms]':>12}")
     for name, ms in timings.items():

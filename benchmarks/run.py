@@ -24,8 +24,8 @@ import sys
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-#: The other benchmark scripts and the option that sets their number of runs (their own names).
-SCRIPTS = {"ann.py": "--repeat", "lsq.py": None, "kalman.py": "--runs", "ekf.py": "--runs", "ukf.py": "--runs"}
+#: The other benchmark scripts; each takes ``--runs N``.
+SCRIPTS = ("ann.py", "lsq.py", "kalman.py", "ekf.py", "ukf.py")
 
 
 def wall_times(command: list[str], runs: int) -> list[float]:
@@ -62,11 +62,11 @@ def main() -> None:
     goal = figures["tables 5.2 + 5.3, full rerun [s]"]
     print(f"goal for the full rerun: <= 2 s; measured {goal:.1f} s ({'met' if goal <= 2 else 'not met'})")
 
-    for script, option in SCRIPTS.items():
+    for script in SCRIPTS:
         if not (ROOT / "benchmarks" / script).exists():
             continue
         print(f"\n== benchmarks/{script} ==", flush=True)
-        extra = [option, str(args.runs)] if option else []
+        extra = ["--runs", str(args.runs)]
         if script == "ekf.py" and args.with_compile:
             extra.append("--compile")
         subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *extra], cwd=ROOT, check=True)
