@@ -29,5 +29,6 @@ parts:
       - file: book/comparison
   - caption: Back matter
     chapters:
+      - file: book/equations
       - file: book/api
       - file: book/bibliography
