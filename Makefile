@@ -9,10 +9,12 @@ BIN := $(VENV)/bin
 PY := $(BIN)/python
 JB_STRICT := -W -n --keep-going
 
-.PHONY: help venv prerequisites book pdf lab audit notebooks test bench clean
+.PHONY: help venv prerequisites book pdf lab audit notebooks check test bench clean
 
 help:
 	@echo "make book       build the HTML book, every page executed, strict (into _build/html)"
+	@echo "make check      the edit-test loop: ruff, the package's and the exercises' tests and the doctests,"
+	@echo "                without the book (no build, no notebooks, no browser, no PDF); under a minute"
 	@echo "make test       everything that checks the project (what CI runs)"
 	@echo "make pdf        the book as one PDF (_build/pdf/magcal.pdf), printed by Chromium"
 	@echo "make lab        open the exercise workbooks in JupyterLab, from the course's environment"
@@ -53,10 +55,15 @@ audit: venv
 notebooks: venv
 	$(PY) tools/notebooks.py write
 
+# The edit-test loop (tools/test.sh check): ruff, then the tests of the package and the exercises
+# and the docstrings' examples, in two lanes, leaving out the book and the tests marked slow.
+check: venv
+	@bash tools/test.sh check
+
 # What the tests need first (fails at once, saying what to run, where it cannot install it), then
-# two lanes, one per core (tools/test.sh): the strict book build, the single-page build and the
+# ruff, then two lanes, one per core (tools/test.sh): the strict book build, the single-page build and the
 # tests of the built book (browser, PDF, table of contents) in one; nbval over the generated
-# notebooks, Chromium's print of the PDF and the package's and exercises' tests in the other.
+# notebooks, Chromium's print of the PDF and the package's and exercises' tests and doctests in the other.
 # pytest's exit code 5 means it collected nothing: that is a failure.
 test: prerequisites venv
 	@bash tools/test.sh

@@ -2,6 +2,11 @@
 environment, each stub replaced by the book's reference solution (an untouched stub raises
 NotImplementedError by design, and test_exercises.py checks that its check says so).
 
+Every cell of every workbook, the set-up cells included, also runs in-process in
+test_exercises.py (``test_with_the_solutions_in_place_every_cell_runs``); here one workbook runs
+through a Jupyter kernel in `make test`, all of them with MAGCAL_WORKBOOKS=all. Each starts a
+kernel, so these tests are marked slow: `make check` leaves them out.
+
 JupyterLab, `make lab`'s front end, is in the same environment: its version is the locked one.
 """
 
@@ -17,6 +22,8 @@ import nbformat
 import pytest
 
 from test_exercises import SOLUTIONS
+
+pytestmark = pytest.mark.slow
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 JUPYTER = pathlib.Path(sys.executable).parent / "jupyter"
