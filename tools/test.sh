@@ -1,4 +1,12 @@
 #!/usr/bin/env bash
+# `make test` (tools/test.sh) and `make check` (tools/test.sh check).
+#
+# Both start with ruff (its rules: pyproject.toml's [tool.ruff]), which takes about a second.
+#
+# `make check`, the edit-test loop: the package's and the exercises' tests and the docstrings'
+# examples, without the book (no build, no notebooks, no browser, no PDF) and without the tests
+# marked slow (a Jupyter kernel per workbook), in two pytest processes, one per core.
+#
 # `make test` on two cores (the machine it is written for has two), in two phases:
 #
 #   1. nbval over notebooks/, the generated notebooks split in two halves, one per core: every
@@ -9,16 +17,18 @@
 #              (tools/execute_pages.py --executed: a page whose notebook failed there is executed
 #              again here, and its error reported by the build); the single-page build; then the
 #              tests that read the built book (browser, PDF, the table of contents);
-#      lane 2: the package's and the exercises' tests; then, once the single page exists,
-#              Chromium's print of the PDF, which lane 1's PDF tests wait for.
+#      lane 2: the package's and the exercises' tests, slow ones included, and the docstrings'
+#              examples; then, once the single page exists, Chromium's print of the PDF, which
+#              lane 1's PDF tests wait for.
 #
 # So every page is executed once, by nbval, and the book shows what that run printed: the build
-# checks the same sources (a test fails when notebooks/ drifts from book/). Exit status: the first
-# failure of phase 1, lane 1, lane 2, in that order; pytest's 5 ("collected no tests") counts as
-# a failure.
+# checks the same sources (a test fails when notebooks/ drifts from book/). Exit status: ruff's,
+# then the first failure of phase 1, lane 1, lane 2, in that order; pytest's 5 ("collected no
+# tests") counts as a failure.
 set -u -o pipefail
 cd "$(dirname "$0")/.."
 
+MODE=${1:-test}
 BIN=.venv/bin
 STRICT=(-W -n --keep-going)
 start=$SECONDS
@@ -26,6 +36,7 @@ LOGS=$(mktemp -d)
 trap 'rm -rf "$LOGS"' EXIT
 BUILD_TESTS=(tests/test_browser.py tests/test_pdf.py tests/test_project.py)
 EXECUTED=_build/nbval-executed
+DOCTESTS=(--doctest-modules magcal_lite)
 SINGLE_DONE="$LOGS/single.status"
 
 exec 3>&1                      # the terminal: each lane's steps are announced there as they end
@@ -79,7 +90,7 @@ lane_build() {
 lane_run() {
     local rc=0 ignore=()
     for t in "${BUILD_TESTS[@]}"; do ignore+=("--ignore=$t"); done
-    run_pytest tests "${ignore[@]}" || rc=$?
+    run_pytest tests "${ignore[@]}" "${DOCTESTS[@]}" || rc=$?
     say "lane 2: the package's and the exercises' tests ended (exit $rc)"
     while [ ! -f "$SINGLE_DONE" ]; do sleep 2; done          # the single page, from lane 1
     if [ "$(cat "$SINGLE_DONE")" = 0 ]; then
@@ -93,6 +104,38 @@ lane_run() {
     fi
     return "$rc"
 }
+
+say "ruff: $("$BIN/ruff" --version)"
+if ! "$BIN/ruff" check .; then
+    echo "make $MODE: ruff found the problems above (pyproject.toml's [tool.ruff] has the rules)"
+    exit 1
+fi
+
+# The test files that need no built book, in two groups of about equal run time (measured: the
+# exercises' tests and the compiled kernels' make about half): those, with the doctests, in one,
+# everything else in the other.
+HEAVY=(tests/test_exercises.py tests/test_kernels.py)
+check_lanes() {
+    local rest=() rc1=0 rc2=0 t skip
+    for t in tests/test_*.py; do
+        skip=0
+        for b in "${BUILD_TESTS[@]}" "${HEAVY[@]}"; do [ "$t" = "$b" ] && skip=1; done
+        [ "$skip" -eq 1 ] || rest+=("$t")
+    done
+    run_pytest -q -m "not slow" "${HEAVY[@]}" "${DOCTESTS[@]}" > "$LOGS/check1.log" 2>&1 &
+    local pid1=$!
+    run_pytest -q -m "not slow" "${rest[@]}" > "$LOGS/check2.log" 2>&1 || rc2=$?
+    wait "$pid1" || rc1=$?
+    echo "=== the exercises, the compiled kernels and the doctests (exit $rc1)"; cat "$LOGS/check1.log"
+    echo "=== the other tests of the package (exit $rc2)"; cat "$LOGS/check2.log"
+    echo "make check: $((SECONDS - start)) s"
+    [ "$rc1" -eq 0 ] || return "$rc1"
+    return "$rc2"
+}
+if [ "$MODE" = check ]; then
+    check_lanes
+    exit $?
+fi
 
 say "phase 1 started: nbval over the notebooks, on both cores"
 rm -rf _build
