@@ -64,6 +64,7 @@ sphinx:
     - sphinx-mathjax-offline
     - sphinx.ext.autodoc
     - sphinx.ext.napoleon
+    - magcal_lite.equations
   config:
     exercise_style: solution_follow_exercise
     bibtex_reference_style: author_year
