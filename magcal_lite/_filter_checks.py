@@ -1,6 +1,7 @@
-"""Input checks of the filters (``magcal_lite.kalman``, ``ekf``, ``ukf``): their models, their
-functions' results and their runs' measurements, each failing with a message that names the
-argument and the shape expected."""
+"""What the filters (``magcal_lite.kalman``, ``ekf``, ``ukf``) share besides their equations: the
+state every filter object carries, and the checks of their models, their functions' results and
+their runs' measurements, each failing with a message that names the argument and the shape
+expected."""
 
 from __future__ import annotations
 
@@ -126,3 +127,28 @@ def check_run_inputs(measurements: ArrayLike, truth: ArrayLike | None, measureme
     if measurement_model is not None and not callable(measurement_model):
         raise TypeError(f"measurement_model must be a function of the step k returning {returns}")
     return z, truth
+
+
+class FilterObject:
+    """The state every filter object carries: the estimate ``x`` and its covariance ``P``, and
+    ``y``, ``S``, ``K``, ``nis`` of the last update (None before the first); ``dim_x`` and
+    ``dim_z`` (from ``R``)."""
+
+    R: NDArray[np.float64]
+
+    def _start(self, x: NDArray[np.float64], P: NDArray[np.float64]) -> None:
+        self.x, self.P = x, P
+        self.y: NDArray[np.float64] | None = None
+        self.S: NDArray[np.float64] | None = None
+        self.K: NDArray[np.float64] | None = None
+        self.nis: NDArray[np.float64] | float | None = None
+
+    @property
+    def dim_x(self) -> int:
+        """The number of states n."""
+        return self.x.shape[-1]
+
+    @property
+    def dim_z(self) -> int:
+        """The number of measurements m."""
+        return self.R.shape[0]

@@ -34,14 +34,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import _kernels, attitude, kalman
 from magcal_lite import constants as C
-from magcal_lite._filter_checks import (
-    Function,
-    check_roll_index,
-    check_run_inputs,
-    model_functions,
-    model_result,
-    state_indices,
-)
+from magcal_lite._filter_checks import (FilterObject, Function, check_roll_index, check_run_inputs,
+                                         model_functions, model_result, state_indices)
 from magcal_lite._filterpy_runs import ekf_filterpy_run as filterpy_run
 from magcal_lite._history import record_run
 from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar
@@ -60,7 +54,7 @@ __all__ = [
 
 
 
-class ExtendedKalmanFilter:
+class ExtendedKalmanFilter(FilterObject):
     """The extended Kalman filter of eqs. 4.30-4.34, one state vector, Joseph-form update.
 
     Parameters
@@ -114,23 +108,8 @@ class ExtendedKalmanFilter:
         n = x.shape[-1]
         self.Q = as_covariance(Q, "Q", n, definite=False)
         self.R = as_covariance(R, "R", definite=True)
-        self.x = x.copy()
-        self.P = np.array(np.broadcast_to(kalman.initial_covariance(P0, n, n_trials), x.shape + (n,)))
+        self._start(x.copy(), np.array(np.broadcast_to(kalman.initial_covariance(P0, n, n_trials), x.shape + (n,))))
         self.roll_index = check_roll_index(roll_index, n)
-        self.y: NDArray[np.float64] | None = None
-        self.S: NDArray[np.float64] | None = None
-        self.K: NDArray[np.float64] | None = None
-        self.nis: NDArray[np.float64] | None = None
-
-    @property
-    def dim_x(self) -> int:
-        """The number of states n."""
-        return self.x.shape[-1]
-
-    @property
-    def dim_z(self) -> int:
-        """The number of measurements m."""
-        return self.R.shape[0]
 
     def _jacobian(self, fn: Function, name: str, rows: int) -> NDArray[np.float64]:
         """``fn(x)``, checked: (rows, n), or one per trial (N, rows, n) for a batch."""

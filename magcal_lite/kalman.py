@@ -44,7 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import _kernels
 from magcal_lite._consistency import ChiSquareBounds, chi2_mean_bounds, nees, nees_bounds, nis, nis_bounds
-from magcal_lite._filter_checks import LinearModel, control_term, linear_model, observation_matrix, vector
+from magcal_lite._filter_checks import FilterObject, LinearModel, control_term, linear_model, observation_matrix, vector
 from magcal_lite._history import FilterRun
 from magcal_lite._validation import as_covariance, as_float_array, as_square_matrix
 
@@ -264,7 +264,7 @@ def initial_covariance(P0: ArrayLike, n: int, n_trials: int | None = None) -> ND
 
 # --- the filter object ----------------------------------------------------------------------------
 
-class KalmanFilter:
+class KalmanFilter(FilterObject):
     """A linear Kalman filter with the Joseph-form covariance update (thesis eqs. 4.21-4.24, 4.16).
 
     Parameters
@@ -311,22 +311,8 @@ class KalmanFilter:
     def __init__(self, F: ArrayLike, H: ArrayLike, Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike,
                  B: ArrayLike | None = None) -> None:
         self._model = linear_model(F, H, Q, R, B)
-        self.x = vector(x0, "x0", self.dim_x)
-        self.P = initial_covariance(P0, self.dim_x).copy()
-        self.y: NDArray[np.float64] | None = None
-        self.S: NDArray[np.float64] | None = None
-        self.K: NDArray[np.float64] | None = None
-        self.nis: NDArray[np.float64] | None = None
-
-    @property
-    def dim_x(self) -> int:
-        """Length n of the state."""
-        return self._model.F.shape[0]
-
-    @property
-    def dim_z(self) -> int:
-        """Length m of a measurement."""
-        return self._model.H.shape[0]
+        n = self._model.F.shape[0]
+        self._start(vector(x0, "x0", n), initial_covariance(P0, n).copy())
 
     @property
     def F(self) -> NDArray[np.float64]:

@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import constants as C
 from magcal_lite import kalman
-from magcal_lite._filter_checks import Function, check_callable, check_run_inputs, model_result
+from magcal_lite._filter_checks import FilterObject, Function, check_callable, check_run_inputs, model_result
 from magcal_lite._filterpy_runs import FilterpyRun
 from magcal_lite._filterpy_runs import ukf_filterpy_run as filterpy_run
 from magcal_lite._history import record_run
@@ -272,7 +272,7 @@ def _noise_covariance(R: ArrayLike, m: int, lead: tuple[int, ...]) -> NDArray[np
     return as_covariance(arr, "R", m, definite=True)
 
 
-class UnscentedFilterBase:
+class UnscentedFilterBase(FilterObject):
     """What the single and the batched filter share: the model, the weights, ``predict`` and ``update``."""
 
     def _setup(self, f: object, h: object, Q: ArrayLike, R: ArrayLike, x: NDArray[np.float64], P0: ArrayLike,
@@ -282,23 +282,10 @@ class UnscentedFilterBase:
         self.Q = as_covariance(Q, "Q", n, definite=False)
         self.R = as_covariance(R, "R", definite=True)
         self.weights = merwe_weights(n, alpha, beta, kappa)
-        self.x = x.copy()
-        self.P = np.array(np.broadcast_to(kalman.initial_covariance(P0, n, lead[0] if lead else None), lead + (n, n)))
+        self._start(x.copy(), np.array(np.broadcast_to(kalman.initial_covariance(P0, n, lead[0] if lead else None),
+                                                        lead + (n, n))))
         self._factor: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         self.step = 0
-        self.y: NDArray[np.float64] | None = None       # y, S, K and nis: of the last update
-        self.S = self.K = self.y
-        self.nis: NDArray[np.float64] | float | None = None
-
-    @property
-    def dim_x(self) -> int:
-        """The number of states n."""
-        return self.x.shape[-1]
-
-    @property
-    def dim_z(self) -> int:
-        """The number of measurements m."""
-        return self.R.shape[0]
 
     def _sqrt(self, name: str) -> NDArray[np.float64]:
         """The upper factor of c^2 P: the one computed when this P was produced (it is the check of
