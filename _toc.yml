@@ -18,6 +18,11 @@ parts:
       - file: book/least_squares
       - file: book/kalman
       - file: book/ekf
+        sections:
+          - file: book/ekf_model
+          - file: book/ekf_thesis_filters
+          - file: book/ekf_least_squares
+          - file: book/ekf_bias_filter
   - caption: What calibration is for
     chapters:
       - file: book/attitude_determination
