@@ -16,6 +16,10 @@ parts:
   - caption: Estimation
     chapters:
       - file: book/least_squares
+        sections:
+          - file: book/least_squares_bias
+          - file: book/least_squares_attitude_free
+          - file: book/least_squares_full_calibration
       - file: book/kalman
       - file: book/ekf
         sections:

@@ -7,8 +7,10 @@ Each function is built from the package's own pieces (:func:`magcal_lite.attitud
 :func:`magcal_lite.ekf.thesis_filter`, :func:`magcal_lite.sensors.measure`, ...); no number is
 typed here that the package already names.
 
-Defined in the book's chapter on the extended Kalman filter (its pages on the thesis's filters,
-on the least-squares bias fed by them and on the bias filter).
+Defined in the book's chapters on least squares (the nadir run of the bias estimate, on every
+page past the line fit) and on the extended Kalman filter (the thesis's trials and filters, the
+stress case, on its pages on the filters, on the least-squares bias fed by them and on the bias
+filter).
 """
 
 from __future__ import annotations
@@ -23,13 +25,12 @@ from magcal_lite import constants as C
 from magcal_lite._validation import as_count, as_float_array, check_choice, check_rng
 
 __all__ = [
-    "THESIS_STEPS", "TRIAL_SEEDS", "FilterRuns", "BiasReadings",
+    "TRIAL_SEEDS", "FilterRuns", "BiasReadings",
     "random_attitude_states", "thesis_trials", "thesis_filter_runs", "orbit_reference_field",
-    "magnetometer_readings", "bias_from_attitude", "StressCase", "STRESS_NOISE_G", "stress_case", "BiasBounds", "bias_bounds",
+    "magnetometer_readings", "bias_from_attitude", "StressCase", "STRESS_NOISE_G", "stress_case",
+    "BiasBounds", "bias_bounds",
+    "NADIR_SEED", "NadirRun", "nadir_run", "whole_orbit_times_s",
 ]
-
-THESIS_STEPS = 600
-"""Steps of eq. 5.1 per trial in the thesis's experiments (600 steps of 2.5 s)."""
 
 TRIAL_SEEDS = {"deg": (2026, 5, 1), "rad": (2026, 5, 2)}
 """The seeds of the chapter's attitude trials, one per reading of the printed sigmas."""
@@ -75,7 +76,7 @@ def thesis_trials(sigma_unit: str = "deg", n_trials: int = 150, *,
     check_choice(sigma_unit, "sigma_unit", ("deg", "rad"))
     if rng is None:
         rng = np.random.default_rng(TRIAL_SEEDS[sigma_unit])
-    return attitude.simulate(THESIS_STEPS, params or attitude.AttitudeParams(), rng,
+    return attitude.simulate(C.STEPS_PER_TRIAL, params or attitude.AttitudeParams(), rng,
                              sigma=attitude.thesis_measurement_std(sigma_unit),
                              n_trials=as_count(n_trials, "n_trials"))
 
@@ -123,13 +124,14 @@ def thesis_filter_runs(trials: attitude.Trajectory, sigma_unit: str = "deg", *,
     return FilterRuns(trials, out["EKF1"][0], out["EKF2"][0], out["EKF1"][1], out["EKF2"][1])
 
 
-def orbit_reference_field(t_s: NDArray[np.float64], u0_deg: float = 1.0) -> NDArray[np.float64]:
-    """The reference field M_k of eq. 5.2 at times ``t_s``: the dipole of eq. 2.1 along the orbit, G.
+def orbit_reference_field(t_s: NDArray[np.float64], u0_deg: float = 1.0, *, unit: str = "G") -> NDArray[np.float64]:
+    """The reference field M_k of eq. 5.2 at times ``t_s``: the dipole of eq. 2.1 along the orbit.
 
     The argument of latitude advances at the orbital rate from ``u0_deg`` (the thesis's trials:
-    1 deg); returns shape ``t_s.shape + (3,)``, orbit frame.
+    1 deg); returns shape ``t_s.shape + (3,)``, orbit frame, in ``unit`` ("G" or "nT").
     """
-    return field.dipole_field(field.argument_of_latitude_deg(as_float_array(t_s, "t_s"), u0_deg=u0_deg))
+    u = field.argument_of_latitude_deg(as_float_array(t_s, "t_s"), u0_deg=u0_deg)
+    return field.dipole_field(u, unit=unit)
 
 
 @dataclass(frozen=True)
@@ -257,3 +259,59 @@ def bias_bounds(case: StressCase) -> BiasBounds:
     known = float(np.sqrt(lsq.crlb_bias(sigma_m, n_samples=n)[0, 0]))
     measured = np.sqrt(np.diag(lsq.crlb_bias_attitude_measured(sigma_m, J, trials.sigma[0])))
     return BiasBounds(known, measured)
+
+
+NADIR_SEED = (2027, 3)
+"""The seed of the nadir run's attitude wander (:func:`nadir_run`)."""
+
+
+@dataclass(frozen=True)
+class NadirRun:
+    """The geometry of the thesis's bias runs, as the least-squares pages build it.
+
+    Attributes
+    ----------
+    t_s : numpy.ndarray, shape (n,)
+        Times, s (steps of 2.5 s).
+    u_deg : numpy.ndarray, shape (n,)
+        Argument of latitude, deg, advancing at the orbital rate from 1 deg.
+    reference_field_G : numpy.ndarray, shape (n, 3)
+        M_k, the dipole of eq. 2.1 in the orbit frame, G.
+    angles_rad : numpy.ndarray, shape (n, 3)
+        Roll, pitch, yaw of the body, rad: small white wander about nadir pointing.
+    dcm : numpy.ndarray, shape (n, 3, 3)
+        A_k, the 3-2-1 matrices of those angles (:func:`lsq.euler_321_dcm`).
+    body_field_G : numpy.ndarray, shape (n, 3)
+        B_k = A_k M_k, the true field in the body frame, G.
+    """
+
+    t_s: NDArray[np.float64]
+    u_deg: NDArray[np.float64]
+    reference_field_G: NDArray[np.float64]
+    angles_rad: NDArray[np.float64]
+    dcm: NDArray[np.float64]
+    body_field_G: NDArray[np.float64]
+
+
+def nadir_run(n_steps: int = C.STEPS_PER_TRIAL, *, angle_std_rad: float = 0.02,
+              rng: np.random.Generator | None = None) -> NadirRun:
+    """The quarter orbit of the thesis's bias runs with a nadir-pointing body that wanders slightly.
+
+    ``n_steps`` steps of 2.5 s from u = 1 deg, the dipole field of eq. 2.1, and roll, pitch and
+    yaw drawn white with standard deviation ``angle_std_rad`` (a stand-in for the attitude that
+    eq. 5.1 produces). ``rng`` defaults to a generator seeded with :data:`NADIR_SEED`, so that
+    every page that asks for the run gets the same one.
+    """
+    n = as_count(n_steps, "n_steps")
+    rng = np.random.default_rng(NADIR_SEED) if rng is None else check_rng(rng)
+    t = C.TIME_STEP_S * np.arange(n)
+    u = field.argument_of_latitude_deg(t, u0_deg=1.0)
+    M = orbit_reference_field(t)
+    angles = rng.normal(0.0, angle_std_rad, size=(n, 3))
+    A = lsq.euler_321_dcm(*angles.T)
+    return NadirRun(t, u, M, angles, A, np.einsum("kij,kj->ki", A, M))
+
+
+def whole_orbit_times_s() -> NDArray[np.float64]:
+    """Times of one whole orbit in steps of 2.5 s, s (the pages' whole-orbit geometries)."""
+    return C.TIME_STEP_S * np.arange(int(field.orbital_period_s() / C.TIME_STEP_S))
