@@ -13,6 +13,10 @@ parts:
   - caption: Calibration by neural network
     chapters:
       - file: book/ann
+        sections:
+          - file: book/ann_heading
+          - file: book/ann_table_5_1
+          - file: book/ann_distortion
   - caption: Estimation
     chapters:
       - file: book/least_squares

@@ -10,7 +10,7 @@ typed here that the package already names.
 Defined in the book's chapters on least squares (the nadir run of the bias estimate, on every
 page past the line fit) and on the extended Kalman filter (the thesis's trials and filters, the
 stress case, on its pages on the filters, on the least-squares bias fed by them and on the bias
-filter).
+filter); the printed Table 5.1 is read by both of the neural-network chapter's pages on it.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ __all__ = [
     "random_attitude_states", "thesis_trials", "thesis_filter_runs", "orbit_reference_field",
     "magnetometer_readings", "bias_from_attitude", "StressCase", "STRESS_NOISE_G", "stress_case",
     "BiasBounds", "bias_bounds",
-    "NADIR_SEED", "NadirRun", "nadir_run", "whole_orbit_times_s",
+    "NADIR_SEED", "NadirRun", "nadir_run", "whole_orbit_times_s", "ThesisTable51", "thesis_table_5_1",
 ]
 
 TRIAL_SEEDS = {"deg": (2026, 5, 1), "rad": (2026, 5, 2)}
@@ -315,3 +315,27 @@ def nadir_run(n_steps: int = C.STEPS_PER_TRIAL, *, angle_std_rad: float = 0.02,
 def whole_orbit_times_s() -> NDArray[np.float64]:
     """Times of one whole orbit in steps of 2.5 s, s (the pages' whole-orbit geometries)."""
     return C.TIME_STEP_S * np.arange(int(field.orbital_period_s() / C.TIME_STEP_S))
+
+
+@dataclass(frozen=True)
+class ThesisTable51:
+    """The thesis's Table 5.1 as printed, per trial (the neural-network pages hold their reruns against it).
+
+    Attributes
+    ----------
+    rows : list of dict
+        The printed rows (:func:`constants.thesis_tables`), parameters and errors.
+    mean_error_deg, rms_error_deg : numpy.ndarray, shape (10,)
+        The printed mean and RMS heading errors of the ten trials, deg.
+    """
+
+    rows: list
+    mean_error_deg: NDArray[np.float64]
+    rms_error_deg: NDArray[np.float64]
+
+
+def thesis_table_5_1() -> ThesisTable51:
+    """The thesis's Table 5.1, its ten trials' printed errors as arrays."""
+    rows = C.thesis_tables()["table_5_1"]["rows"]
+    return ThesisTable51(rows, np.array([r["mean_error_deg"] for r in rows]),
+                         np.array([r["rms_error_deg"] for r in rows]))

@@ -69,3 +69,24 @@ def test_stress_case_is_the_same_on_every_call_and_its_bounds_order():
     assert np.all(bounds.attitude_measured > bounds.attitude_known)   # measuring the attitude costs
     with pytest.raises(TypeError, match="StressCase"):
         scenarios.bias_bounds(case.runs)
+
+
+def test_nadir_run_is_the_same_on_every_call_and_follows_eq_5_2():
+    run, again = scenarios.nadir_run(), scenarios.nadir_run()
+    assert np.array_equal(run.angles_rad, again.angles_rad) and run.t_s.shape == (C.STEPS_PER_TRIAL,)
+    assert np.allclose(run.u_deg[0], 1.0) and np.allclose(np.diff(run.t_s), C.TIME_STEP_S)
+    assert np.allclose(run.dcm, lsq.euler_321_dcm(*run.angles_rad.T))
+    assert np.allclose(run.body_field_G, np.einsum("kij,kj->ki", run.dcm, run.reference_field_G))
+    assert 0.015 < run.angles_rad.std() < 0.025                           # 0.02 rad of wander
+    other = scenarios.nadir_run(50, rng=np.random.default_rng(1))
+    assert other.angles_rad.shape == (50, 3) and not np.allclose(other.angles_rad, run.angles_rad[:50])
+    t = scenarios.whole_orbit_times_s()
+    assert abs(t[-1] + C.TIME_STEP_S - field.orbital_period_s()) <= C.TIME_STEP_S
+    assert np.allclose(scenarios.orbit_reference_field(t[:5], unit="nT"), 1e5 * scenarios.orbit_reference_field(t[:5]))
+
+
+def test_thesis_table_5_1_is_the_printed_table():
+    printed = scenarios.thesis_table_5_1()
+    assert printed.rms_error_deg.shape == printed.mean_error_deg.shape == (10,)
+    assert np.isclose(printed.rms_error_deg.mean(), C.TABLE_5_1_RMS_ERROR_DEG)
+    assert np.isclose(printed.mean_error_deg.mean(), C.TABLE_5_1_MEAN_ERROR_DEG)
