@@ -25,7 +25,7 @@ from magcal_lite import constants as C
 from magcal_lite._validation import as_count, as_float_array, check_choice, check_rng
 
 __all__ = [
-    "TRIAL_SEEDS", "FilterRuns", "BiasReadings",
+    "TRIAL_SEEDS", "STRESS_SEED", "FilterRuns", "BiasReadings",
     "random_attitude_states", "thesis_trials", "thesis_filter_runs", "orbit_reference_field",
     "magnetometer_readings", "bias_from_attitude", "StressCase", "STRESS_NOISE_G", "stress_case",
     "BiasBounds", "bias_bounds",
@@ -64,7 +64,7 @@ def thesis_trials(sigma_unit: str = "deg", n_trials: int = 150, *,
     Parameters
     ----------
     sigma_unit : {"deg", "rad"}
-        How the printed 0.0289 and 0.0069 are read (:func:`attitude.thesis_measurement_std`).
+        How the printed 0.0289 and 0.0069 are read (:func:`~magcal_lite.attitude.thesis_measurement_std`).
     n_trials : int
         Trials, simulated at once (the chapter's Monte Carlo: 150).
     params : AttitudeParams, optional
@@ -108,7 +108,7 @@ EKF_MEASURED_STATES = {"EKF1": (0, 1, 2, 3, 4, 5), "EKF2": (3, 4, 5)}
 
 def thesis_filter_runs(trials: attitude.Trajectory, sigma_unit: str = "deg", *,
                        params: attitude.AttitudeParams | None = None) -> FilterRuns:
-    """Run EKF1 and EKF2 with the thesis's tuning (:func:`ekf.thesis_filter`) over every trial.
+    """Run EKF1 and EKF2 with the thesis's tuning (:func:`~magcal_lite.ekf.thesis_filter`) over every trial.
 
     ``sigma_unit`` must be the reading the trials were drawn with (the filters' R).
     """
@@ -161,7 +161,7 @@ def magnetometer_readings(trials: attitude.Trajectory, noise_std_G: float, *, rn
     """What a magnetometer with the thesis's true bias and noise ``noise_std_G`` (G) reads on ``trials``.
 
     The field is :func:`orbit_reference_field` at the trials' times, rotated into the body by the
-    true attitude's DCM of ``form`` (:func:`attitude.dcm`).
+    true attitude's DCM of ``form`` (:func:`~magcal_lite.attitude.dcm`).
     """
     check_rng(rng)
     M = orbit_reference_field(trials.t_s)
@@ -236,10 +236,10 @@ class BiasBounds:
     Attributes
     ----------
     attitude_known : float
-        The Cramér-Rao bound with the attitude known, sigma_m / sqrt(n) (:func:`lsq.crlb_bias`).
+        The Cramér-Rao bound with the attitude known, sigma_m / sqrt(n) (:func:`~magcal_lite.lsq.crlb_bias`).
     attitude_measured : numpy.ndarray, shape (3,)
         The bound with the attitude measured with the trials' noise
-        (:func:`lsq.crlb_bias_attitude_measured`, along the trials' true trajectory).
+        (:func:`~magcal_lite.lsq.crlb_bias_attitude_measured`, along the trials' true trajectory).
     """
 
     attitude_known: float
@@ -280,7 +280,7 @@ class NadirRun:
     angles_rad : numpy.ndarray, shape (n, 3)
         Roll, pitch, yaw of the body, rad: small white wander about nadir pointing.
     dcm : numpy.ndarray, shape (n, 3, 3)
-        A_k, the 3-2-1 matrices of those angles (:func:`lsq.euler_321_dcm`).
+        A_k, the 3-2-1 matrices of those angles (:func:`~magcal_lite.lsq.euler_321_dcm`).
     body_field_G : numpy.ndarray, shape (n, 3)
         B_k = A_k M_k, the true field in the body frame, G.
     """
@@ -324,7 +324,7 @@ class ThesisTable51:
     Attributes
     ----------
     rows : list of dict
-        The printed rows (:func:`constants.thesis_tables`), parameters and errors.
+        The printed rows (:func:`~magcal_lite.constants.thesis_tables`), parameters and errors.
     mean_error_deg, rms_error_deg : numpy.ndarray, shape (10,)
         The printed mean and RMS heading errors of the ten trials, deg.
     """
