@@ -188,7 +188,7 @@ def bound_table(peak: float, peak_wide: float) -> None:
     sparse = flops(StepSource("attitude", 6, 6, tuple(range(6)), q_diagonal=True, r_diagonal=True, stride=68))
     dense = flops(StepSource("linear", 6, 6, (), q_diagonal=False, r_diagonal=False, pattern=("x" * 36, "x" * 36), stride=68))
     dense["f(x), F(x)"] = sparse["f(x), F(x)"]                 # the model's own arithmetic, either way
-    print(f"\nFloating-point work of one EKF1 step (n = m = 6), counted in the written-out code")
+    print("\nFloating-point work of one EKF1 step (n = m = 6), counted in the written-out code")
     print(f"{'part':<42}{'structure used':>16}{'none used':>12}")
     for name in PARTS:
         print(f"{name:<42}{sparse[name]:>16}{dense[name]:>12}")

@@ -15,7 +15,6 @@ from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
 from magcal_lite._validation import as_float_array
-from magcal_lite.tables import markdown_table  # one table helper for every page
 
 __all__ = ["plot_bias_summary", "plot_heading_errors", "plot_rmse_ratio"]
 
