@@ -295,7 +295,7 @@ def forward(net: MLP, x: ArrayLike) -> NDArray[np.float64]:
 
 
 def loss(net: MLP, x: ArrayLike, targets: ArrayLike) -> float:
-    """Mean over samples of the thesis's epsilon^2 = sum_q (T_q - Phi_q)^2 (eq. 3.13)."""
+    """Mean over samples of the thesis's epsilon^2 = sum_q (T_q - Phi_q)^2 (eqs. 3.13-3.14)."""
     net = _check_net(net)
     x = _inputs(net, x)
     t = _targets(net, x, targets)
@@ -327,7 +327,7 @@ def train(
     momentum: float = 0.0,
     validation: tuple[ArrayLike, ArrayLike] | None = None,
 ) -> TrainingResult:
-    r"""Batch gradient descent with optional momentum (the update of eqs. 3.12 and 3.28).
+    r"""Batch gradient descent with optional momentum (the weight updates of eqs. 3.11-3.12 and 3.26-3.28).
 
     :math:`v \leftarrow \mu v - \eta\,\partial L/\partial w`, :math:`w \leftarrow w + v`; with
     ``momentum = 0`` this is the thesis's :math:`w(n+1) = w(n) + \eta\,\delta\,\Phi`.

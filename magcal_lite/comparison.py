@@ -36,7 +36,7 @@ from magcal_lite.estimation import (  # noqa: F401 (re-exported: the harness's n
     EstimationSetup,
     NoiseEstimate,
     _check_data,
-    _trial_angles,
+    body_field,
     attitude_jacobian,
     crlb_measured_sd,
     crlb_sd,
@@ -407,9 +407,7 @@ def ann_ekf_bias(data: EstimationData, attitude_rad: ArrayLike) -> NDArray[np.fl
         Bias estimates, G.
     """
     d = _check_data(data)
-    ang = _trial_angles(attitude_rad, "attitude_rad", d)
-    A = attitude.dcm(ang[:, 1:, 0], ang[:, 1:, 1], ang[:, 1:, 2], d.setup.params.dcm_form)
-    targets = np.einsum("nkij,kj->nki", A, d.reference_field_G[1:])
+    targets = body_field(d, attitude_rad, "attitude_rad")
     W, c = ann_calibration.affine_lstsq(d.magnetometer_G[:, 1:], targets)
     return -np.linalg.solve(np.swapaxes(W, -1, -2), c[..., None])[..., 0]
 

@@ -41,6 +41,7 @@ __all__ = [
     "EstimationSetup",
     "EstimationData",
     "simulate_estimation",
+    "body_field",
     "ls_bias",
     "method_attitudes",
     "crlb_sd",
@@ -264,6 +265,20 @@ def _check_data(data: object) -> EstimationData:
     return data
 
 
+def body_field(data: EstimationData, angles_rad: ArrayLike, name: str,
+               reference_field_G: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """A(angles_k) M_k for every trial over steps 1 ... n_steps, (N, n_steps, 3), G.
+
+    ``angles_rad`` (N, n_steps + 1, 3) are roll, pitch, yaw in rad, checked under ``name``; M is
+    ``reference_field_G`` (default ``data.reference_field_G``).
+    """
+    d = _check_data(data)
+    ang = _trial_angles(angles_rad, name, d)
+    M = d.reference_field_G if reference_field_G is None else reference_field_G
+    A = attitude.dcm(ang[:, 1:, 0], ang[:, 1:, 1], ang[:, 1:, 2], d.setup.params.dcm_form)
+    return np.einsum("nkij,kj->nki", A, M[1:])
+
+
 def ls_bias(data: EstimationData, angles_rad: ArrayLike, reference_field_G: ArrayLike | None = None) -> NDArray[np.float64]:
     """Eq. 5.4 for every trial, with the attitude from some source, over steps 1 ... n_steps.
 
@@ -281,12 +296,10 @@ def ls_bias(data: EstimationData, angles_rad: ArrayLike, reference_field_G: Arra
         Bias estimates, G.
     """
     d = _check_data(data)
-    ang = _trial_angles(angles_rad, "angles_rad", d)
     M = d.reference_field_G if reference_field_G is None else as_float_array(reference_field_G, "reference_field_G")
     if M.shape != d.reference_field_G.shape:
         raise ValueError(f"reference_field_G must have shape {d.reference_field_G.shape}; got {M.shape}")
-    A = attitude.dcm(ang[:, 1:, 0], ang[:, 1:, 1], ang[:, 1:, 2], d.setup.params.dcm_form)
-    residual = d.magnetometer_G[:, 1:] - np.einsum("nkij,kj->nki", A, M[1:])
+    residual = d.magnetometer_G[:, 1:] - body_field(d, angles_rad, "angles_rad", M)
     # Eq. 5.4 is the mean residual: lsq.estimate_bias with A = I and M = 0 on the residuals.
     n = residual.shape[1]
     eye = np.broadcast_to(np.eye(3), (n, 3, 3))

@@ -76,7 +76,7 @@ def _t(a: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def kalman_gain(P_prior: ArrayLike, H: ArrayLike, R: ArrayLike) -> NDArray[np.float64]:
-    """The optimal gain K = P- H^T (H P- H^T + R)^-1, eq. 4.18 / 4.23.
+    """The optimal gain K = P- H^T (H P- H^T + R)^-1, eq. 4.18 / 4.23 (from d tr(P)/dK = 0, eq. 4.17).
 
     Broadcasts over leading dimensions; solves a linear system rather than inverting S.
     """
@@ -265,7 +265,9 @@ def initial_covariance(P0: ArrayLike, n: int, n_trials: int | None = None) -> ND
 # --- the filter object ----------------------------------------------------------------------------
 
 class KalmanFilter(FilterObject):
-    """A linear Kalman filter with the Joseph-form covariance update (thesis eqs. 4.21-4.24, 4.16).
+    """A linear Kalman filter with the Joseph-form covariance update (thesis eqs. 4.21-4.24, 4.16)
+    of the linear model x_k = F x_(k-1) + B u_(k-1) + w, z_k = H x_k + v, w ~ N(0, Q),
+    v ~ N(0, R) (eqs. 4.7-4.10).
 
     Parameters
     ----------
@@ -340,7 +342,8 @@ class KalmanFilter(FilterObject):
         self.x, self.P = _predict(self.x, self.P, self._model.F, self._model.Q, Bu)
 
     def update(self, z: ArrayLike) -> bool:
-        """Measurement update in Joseph form (4.23, 4.24, 4.16); returns whether it was applied.
+        """Measurement update x = x- + K (z - H x-) in Joseph form (4.15, 4.23, 4.24, 4.16); returns
+        whether it was applied.
 
         A ``z`` holding any NaN (a telemetry gap) is skipped: ``x`` and ``P`` are kept, ``y``
         and ``nis`` become NaN and ``K`` zero, and the method returns False.

@@ -18,17 +18,6 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 _NUMBER = r"\d\.\d+(?:\s*[-–]\s*\d\.\d+)?"
 _CITATION = re.compile(rf"(?:\b[Ee]qs?\.?|\b[Ee]quations?|\()\s*({_NUMBER}(?:\s*(?:,|and|&)\s*{_NUMBER})*)")
 
-# Docstrings that do not cite (all of) their equation yet: each is to cite it, and then leaves this
-# list (strict: a docstring that has come to cite its equation fails here until its line goes).
-UNCITED = {
-    ("3.11-3.12", "magcal_lite.ann.train"),
-    ("3.13-3.14", "magcal_lite.ann.loss"),
-    ("3.26-3.28", "magcal_lite.ann.train"),
-    ("4.7-4.10", "magcal_lite.kalman.KalmanFilter"),
-    ("4.15", "magcal_lite.kalman.KalmanFilter.update"),
-    ("4.17-4.18", "magcal_lite.kalman.kalman_gain"),
-}
-
 
 def cited(doc: str) -> set[str]:
     """The equation numbers a docstring cites: "eq. 4.18", "eqs. 4.21-4.24", "(4.7)", "eqs. 2.1 and 2.2"."""
@@ -58,9 +47,6 @@ def test_each_function_named_exists_and_its_docstring_cites_its_equation(numbers
     obj = resolve(path)
     assert callable(obj), f"{path} is not a function or class"
     missing = set(expand(numbers)) - cited(inspect.getdoc(obj) or "")
-    if (numbers, path) in UNCITED:
-        assert missing, f"{path} now cites eq. {numbers}: remove it from UNCITED"
-        pytest.xfail(f"{path}'s docstring does not cite eq. {sorted(missing)} yet")
     assert not missing, f"{path}'s docstring does not cite eq. {sorted(missing)}"
 
 
