@@ -21,7 +21,7 @@ with the wheel signs :math:`(s_x, s_z) = (+1, +1)` as printed, or :math:`(+1, -1
 of momentum :math:`H_m` along +y (Euler's equations with a pitch wheel). Every function accepts a
 batch of states of shape ``(..., 6)``.
 
-The direction cosine matrices of eq. 5.2 (:data:`DCM_FORMS`, :func:`rotation`, :func:`dcm`,
+The direction cosine matrices of eq. 5.2 (:data:`~magcal_lite.rotations.DCM_FORMS`, :func:`rotation`, :func:`dcm`,
 :func:`dcm_partials`) are those of :mod:`magcal_lite.rotations`, importable from here too.
 """
 
@@ -94,7 +94,7 @@ class AttitudeParams:
     wheel : {"printed", "pitch", "none"}
         Signs of the wheel terms; see :data:`WHEEL_CONVENTIONS`.
     dcm_form : {"printed", "213", "321"}
-        The orbit-to-body direction cosine matrix; see :data:`DCM_FORMS`.
+        The orbit-to-body direction cosine matrix; see :data:`~magcal_lite.rotations.DCM_FORMS`.
     gravity_gradient : bool
         Add the gravity-gradient torque 3 omega_orb^2 r x (J r), r = A z the radial direction in
         body axes (:func:`gravity_gradient_torque`; not in the thesis, whose torques do not depend

@@ -1,7 +1,7 @@
 """The command line's plumbing: run the tables it asks for, and write their results as JSON.
 
 Defined in the chapter "The comparison, rerun" (``book/comparison.md``); ``python -m magcal_lite
-compare`` (:mod:`magcal_lite.__main__`) parses the arguments and calls :func:`compare`. The names
+compare`` (``magcal_lite.__main__``) parses the arguments and calls :func:`compare`. The names
 are importable from ``magcal_lite.comparison`` as well.
 """
 

@@ -6,8 +6,8 @@ Defined in the chapter "The comparison, rerun" (``book/comparison.md``).
 One estimation trial (its set-up, simulation and estimators: :mod:`magcal_lite.estimation`, whose
 names are importable from here too) is run for every method of Tables 5.2-5.3 over many trials,
 with common random numbers; Table 5.1 reruns the ANN calibration. The command line's plumbing
-(:func:`compare`, :func:`to_json`, :func:`dumps`, :func:`total_work`, :func:`memory_estimate`,
-:func:`setup_record`) lives in :mod:`magcal_lite.cli` and is importable from here as well.
+(:func:`~magcal_lite.cli.compare`, :func:`~magcal_lite.cli.to_json`, :func:`~magcal_lite.cli.dumps`, :func:`~magcal_lite.cli.total_work`, :func:`~magcal_lite.cli.memory_estimate`,
+:func:`~magcal_lite.cli.setup_record`) lives in :mod:`magcal_lite.cli` and is importable from here as well.
 """
 
 from __future__ import annotations

@@ -225,7 +225,7 @@ def simulate_estimation(setup: EstimationSetup, n_trials: int, rng: np.random.Ge
         The only source of randomness.
     true_field_G : array_like, shape (n_steps + 1, 3), optional
         The field the magnetometer sees (orbit frame, G), if not the reference dipole (e.g.
-        IGRF-14, :func:`igrf_reference_field`).
+        IGRF-14, :func:`magcal_lite.comparison.igrf_reference_field`).
     """
     if not isinstance(setup, EstimationSetup):
         raise TypeError(f"setup must be an EstimationSetup; got {type(setup).__name__}")
