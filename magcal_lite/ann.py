@@ -67,7 +67,9 @@ class Activation:
 
     def __post_init__(self) -> None:
         check_choice(self.name, "activation", ACTIVATIONS)
-        object.__setattr__(self, "alpha", as_scalar(self.alpha, "alpha", positive=True))
+        object.__setattr__(
+            self, "alpha", as_scalar(self.alpha, "alpha", positive=True)
+        )
 
     def __call__(self, n: ArrayLike) -> NDArray[np.float64]:
         """f(n), elementwise."""
@@ -78,11 +80,13 @@ class Activation:
         if self.name == "linear":
             return a * n
         if self.name == "sigmoid":
-            return 0.5 * (1.0 + np.tanh(0.5 * a * n))  # = 1/(1+e^{-an}), without overflow
+            # = 1/(1+e^{-an}), without overflow
+            return 0.5 * (1.0 + np.tanh(0.5 * a * n))
         return np.tanh(a * n)
 
     def derivative(self, n: ArrayLike) -> NDArray[np.float64]:
-        """f'(n), elementwise, from the closed forms of the thesis (in terms of f itself)."""
+        """f'(n), elementwise, from the closed forms of the thesis (in terms of f
+        itself)."""
         n = np.asarray(n, dtype=float)
         a = self.alpha
         if self.name == "threshold":
@@ -199,7 +203,8 @@ def init_mlp(
     *,
     rng: np.random.Generator,
 ) -> MLP:
-    """Small random initial weights (thesis §3.2 training step 1), seeded through ``rng``.
+    """Small random initial weights (thesis §3.2 training step 1), seeded through
+    ``rng``.
 
     Weights are uniform in ``[-scale, scale] / sqrt(n_in)``; biases start at zero.
 
@@ -215,8 +220,14 @@ def init_mlp(
     """
     check_rng(rng)
     sizes = tuple(sizes)
-    if len(sizes) < 2 or not all(isinstance(s, (int, np.integer)) and not isinstance(s, bool) and s > 0 for s in sizes):
-        raise ValueError(f"sizes must be two or more positive integers (inputs first); got {sizes}")
+    if len(sizes) < 2 or not all(
+        isinstance(s, (int, np.integer)) and not isinstance(s, bool) and s > 0
+        for s in sizes
+    ):
+        raise ValueError(
+            "sizes must be two or more positive integers (inputs first); got "
+            f"{sizes}"
+        )
     scale = as_scalar(scale, "scale", positive=True)
     n_layers = len(sizes) - 1
     if isinstance(activations, (str, Activation)):
@@ -224,8 +235,13 @@ def init_mlp(
     else:
         acts = tuple(activations)
         if len(acts) != n_layers:
-            raise ValueError(f"need {n_layers} activations for sizes {sizes}; got {len(acts)}")
-    ws = tuple(rng.uniform(-scale, scale, (m, n)) / np.sqrt(m) for m, n in zip(sizes[:-1], sizes[1:]))
+            raise ValueError(
+                f"need {n_layers} activations for sizes {sizes}; got {len(acts)}"
+            )
+    ws = tuple(
+        rng.uniform(-scale, scale, (m, n)) / np.sqrt(m)
+        for m, n in zip(sizes[:-1], sizes[1:])
+    )
     bs = tuple(np.zeros(n) for n in sizes[1:])
     return MLP(ws, bs, acts)
 
@@ -271,20 +287,28 @@ def _forward_raw(ws: Sequence[NDArray[np.float64]], bs: Sequence[NDArray[np.floa
 
 
 def _backward_raw(
-    ws: Sequence[NDArray[np.float64]], bs: Sequence[NDArray[np.float64]], acts: Sequence[Activation], x: NDArray[np.float64], t: NDArray[np.float64]
+    ws: Sequence[NDArray[np.float64]],
+    bs: Sequence[NDArray[np.float64]],
+    acts: Sequence[Activation],
+    x: NDArray[np.float64],
+    t: NDArray[np.float64],
 ) -> tuple[float, list[NDArray[np.float64]], list[NDArray[np.float64]]]:
-    """Loss and its gradient (weights, biases) by backpropagation; no input checks."""
+    """Loss and its gradient (weights, biases) by backpropagation; no input
+    checks."""
     nets, phis = _forward_raw(ws, bs, acts, x)
     err = t - phis[-1]
     value = float(np.mean(np.sum(err**2, axis=1)))
-    delta = 2.0 * err * acts[-1].derivative(nets[-1]) / x.shape[0]      # eqs. 3.9-3.10, output layer
+    # eqs. 3.9-3.10, output layer
+    delta = 2.0 * err * acts[-1].derivative(nets[-1]) / x.shape[0]
     gw: list[NDArray[np.float64]] = []
     gb: list[NDArray[np.float64]] = []
     for layer in range(len(ws) - 1, -1, -1):
-        gw.append(-phis[layer].T @ delta)                               # eqs. 3.7-3.8, 3.24-3.25
+        gw.append(-phis[layer].T @ delta)  # eqs. 3.7-3.8, 3.24-3.25
         gb.append(-delta.sum(axis=0))
-        if layer:                                                       # eqs. 3.15-3.23, hidden delta
-            delta = (delta @ ws[layer].T) * acts[layer - 1].derivative(nets[layer - 1])
+        if layer:  # eqs. 3.15-3.23, hidden delta
+            delta = (delta @ ws[layer].T) * acts[layer - 1].derivative(
+                nets[layer - 1]
+            )
     return value, gw[::-1], gb[::-1]
 
 
@@ -327,10 +351,12 @@ def train(
     momentum: float = 0.0,
     validation: tuple[ArrayLike, ArrayLike] | None = None,
 ) -> TrainingResult:
-    r"""Batch gradient descent with optional momentum (the weight updates of eqs. 3.11-3.12 and 3.26-3.28).
+    r"""Batch gradient descent with optional momentum (the weight updates of eqs.
+    3.11-3.12 and 3.26-3.28).
 
-    :math:`v \leftarrow \mu v - \eta\,\partial L/\partial w`, :math:`w \leftarrow w + v`; with
-    ``momentum = 0`` this is the thesis's :math:`w(n+1) = w(n) + \eta\,\delta\,\Phi`.
+    :math:`v \leftarrow \mu v - \eta\,\partial L/\partial w`, :math:`w \leftarrow w +
+    v`; with ``momentum = 0`` this is the thesis's :math:`w(n+1) = w(n) +
+    \eta\,\delta\,\Phi`.
 
     Parameters
     ----------
@@ -370,16 +396,27 @@ def train(
         val_losses = None
 
     def val_loss() -> float:
-        return float(np.mean(np.sum((tv - _forward_raw(ws, bs, acts, xv)[1][-1]) ** 2, axis=1)))
+        return float(
+            np.mean(
+                np.sum((tv - _forward_raw(ws, bs, acts, xv)[1][-1]) ** 2, axis=1)
+            )
+        )
 
     losses = np.empty(int(epochs) + 1)
-    with np.errstate(over="ignore", invalid="ignore"):      # divergence is reported below instead
+    # divergence is reported below instead
+    with np.errstate(over="ignore", invalid="ignore"):
         for epoch in range(int(epochs)):
             if val_losses is not None:
                 val_losses[epoch] = val_loss()
             losses[epoch], gw, gb = _backward_raw(ws, bs, acts, x, t)
-            if not (np.isfinite(losses[epoch]) and all(np.all(np.isfinite(g)) for g in gw + gb)):
-                raise ValueError(f"the loss diverged at epoch {epoch}: reduce learning_rate (now {eta})")
+            if not (
+                np.isfinite(losses[epoch])
+                and all(np.all(np.isfinite(g)) for g in gw + gb)
+            ):
+                raise ValueError(
+                    f"the loss diverged at epoch {epoch}: reduce learning_rate (now "
+                    f"{eta})"
+                )
             for k in range(len(ws)):
                 vw[k] = mu * vw[k] - eta * gw[k]
                 vb[k] = mu * vb[k] - eta * gb[k]
@@ -390,7 +427,9 @@ def train(
         raise ValueError(f"the loss diverged: reduce learning_rate (now {eta})")
     if val_losses is not None:
         val_losses[-1] = val_loss()
-    return TrainingResult(MLP(tuple(ws), tuple(bs), acts), losses, eta, mu, val_losses)
+    return TrainingResult(
+        MLP(tuple(ws), tuple(bs), acts), losses, eta, mu, val_losses
+    )
 
 
 def _with_flat(net: MLP, theta: NDArray[np.float64]) -> MLP:

@@ -261,24 +261,31 @@ def make_heading_data(
     vertical_field_G: float = VERTICAL_FIELD_G,
     turn: str = "vehicle",
 ) -> HeadingData:
-    """One trial's data (steps 1-3 of the module docstring) for a single-trial ``params``.
+    """One trial's data (steps 1-3 of the module docstring) for a single-trial
+    ``params``.
 
-    With ``turn="vehicle"`` (the book's reading) the targets are the tilt-compensated field of
-    eq. 2.2 with the same pitch and roll that tilted it, so they equal ``H (cos alpha, -sin alpha)``
-    to rounding for any ``pitch_deg``, ``roll_deg`` and ``vertical_field_G``; those three are
-    kept to follow the thesis's description, not because they change the result.
+    With ``turn="vehicle"`` (the book's reading) the targets are the tilt-compensated
+    field of eq. 2.2 with the same pitch and roll that tilted it, so they equal ``H
+    (cos alpha, -sin alpha)`` to rounding for any ``pitch_deg``, ``roll_deg`` and
+    ``vertical_field_G``; those three are kept to follow the thesis's description,
+    not because they change the result.
 
-    With ``turn="orbit"`` (the literal reading of §5.1, which the book tests and rejects) the
-    targets are thesis eq. 2.1 along the orbit, u = 1, 2, ... deg (``n_headings`` samples over
-    one orbit, thesis constants, gauss), projected once by eq. 2.2 with ``pitch_deg`` and
-    ``roll_deg`` as if the orbit frame were the vehicle's; the true heading is that of the
-    projection, and the noise's standard deviation is ``noise_fraction`` times the RMS of the
-    projected field's magnitude. ``horizontal_field_G`` and ``vertical_field_G`` are then unused.
+    With ``turn="orbit"`` (the literal reading of §5.1, which the book tests and
+    rejects) the targets are thesis eq. 2.1 along the orbit, u = 1, 2, ... deg
+    (``n_headings`` samples over one orbit, thesis constants, gauss), projected once
+    by eq. 2.2 with ``pitch_deg`` and ``roll_deg`` as if the orbit frame were the
+    vehicle's; the true heading is that of the projection, and the noise's standard
+    deviation is ``noise_fraction`` times the RMS of the projected field's magnitude.
+    ``horizontal_field_G`` and ``vertical_field_G`` are then unused.
     """
     if not isinstance(params, TrialParameters):
-        raise TypeError(f"params must be TrialParameters; got {type(params).__name__}")
+        raise TypeError(
+            f"params must be TrialParameters; got {type(params).__name__}"
+        )
     if len(params) != 1:
-        raise ValueError(f"params must hold one trial; got {len(params)} (use params.trial(k))")
+        raise ValueError(
+            f"params must hold one trial; got {len(params)} (use params.trial(k))"
+        )
     check_rng(rng)
     as_count(n_headings, "n_headings", minimum=4)
     f = as_scalar(noise_fraction, "noise_fraction")
@@ -287,20 +294,29 @@ def make_heading_data(
     check_choice(noise_model, "noise_model", NOISE_MODELS)
     h = as_scalar(horizontal_field_G, "horizontal_field_G", positive=True)
     zv = as_scalar(vertical_field_G, "vertical_field_G")
-    theta, phi = np.radians(as_scalar(pitch_deg, "pitch_deg")), np.radians(as_scalar(roll_deg, "roll_deg"))
+    theta, phi = (
+        np.radians(as_scalar(pitch_deg, "pitch_deg")),
+        np.radians(as_scalar(roll_deg, "roll_deg")),
+    )
 
     check_choice(turn, "turn", ("vehicle", "orbit"))
 
     step = np.arange(n_headings) * (360.0 / n_headings)
     if turn == "orbit":
-        mxh, myh = heading.tilt_compensate(fieldmodel.dipole_field(1.0 + step), np.degrees(phi), np.degrees(theta))
+        mxh, myh = heading.tilt_compensate(
+            fieldmodel.dipole_field(1.0 + step), np.degrees(phi), np.degrees(theta)
+        )
         alpha = heading.heading_deg(mxh, myh)
         h = float(np.sqrt(np.mean(mxh**2 + myh**2)))
     else:
         alpha, a = step, np.radians(step)
-        level = np.stack([h * np.cos(a), -h * np.sin(a), np.full_like(a, zv)], axis=-1)  # yawed frame
-        tilt = rotation(1, phi) @ rotation(2, theta)                     # level frame -> vehicle
-        mxh, myh = heading.tilt_compensate(level @ tilt.T, np.degrees(phi), np.degrees(theta))
+        level = np.stack(  # the yawed frame
+            [h * np.cos(a), -h * np.sin(a), np.full_like(a, zv)], axis=-1
+        )
+        tilt = rotation(1, phi) @ rotation(2, theta)  # level frame -> vehicle
+        mxh, myh = heading.tilt_compensate(
+            level @ tilt.T, np.degrees(phi), np.degrees(theta)
+        )
 
     sf = (float(params.scale_x[0]), float(params.scale_y[0]))
     s = (float(params.bias_x[0]), float(params.bias_y[0]))
@@ -311,15 +327,20 @@ def make_heading_data(
         x, y = heading.apply_horizontal_errors(mxh, myh, sf, s)
         x = x + f * h * n if noise_model == "absolute" else x * (1.0 + f * n)
     xm, ym = _rotate_heading(x, y, float(params.declination_deg[0]))
-    return HeadingData(alpha, np.stack([mxh, myh], -1), np.stack([x, y], -1), np.stack([xm, ym], -1))
+    return HeadingData(
+        alpha, np.stack([mxh, myh], -1), np.stack([x, y], -1), np.stack([xm, ym], -1)
+    )
 
 
-def affine_lstsq(inputs: ArrayLike, targets: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Least-squares affine map ``targets ~ inputs @ A + c``, batched over leading axes.
+def affine_lstsq(
+    inputs: ArrayLike, targets: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Least-squares affine map ``targets ~ inputs @ A + c``, batched over leading
+    axes.
 
     Each fit is solved by ``numpy.linalg.lstsq`` on the design matrix ``[inputs, 1]``
-    (an orthogonal factorisation), never by forming the normal equations, whose condition
-    number is the square of the design's (see the least-squares chapter).
+    (an orthogonal factorisation), never by forming the normal equations, whose
+    condition number is the square of the design's (see the least-squares chapter).
 
     Parameters
     ----------
@@ -333,23 +354,29 @@ def affine_lstsq(inputs: ArrayLike, targets: ArrayLike) -> tuple[NDArray[np.floa
     Raises
     ------
     ValueError
-        If the shapes do not match, or if a fit is not determined (fewer than ``d_in + 1``
-        samples, or inputs that lie on a line or a point, so that ``[inputs, 1]`` has rank
-        below ``d_in + 1``).
+        If the shapes do not match, or if a fit is not determined (fewer than
+        ``d_in + 1`` samples, or inputs that lie on a line or a point, so that
+        ``[inputs, 1]`` has rank below ``d_in + 1``).
     """
     x, t = as_float_array(inputs, "inputs"), as_float_array(targets, "targets")
     if x.ndim < 2 or t.ndim != x.ndim or x.shape[:-1] != t.shape[:-1]:
-        raise ValueError(f"inputs {x.shape} and targets {t.shape} must be (..., n, d) with the same n")
+        raise ValueError(
+            f"inputs {x.shape} and targets {t.shape} must be (..., n, d) with the "
+            "same n"
+        )
     n, d_in, d_out = x.shape[-2], x.shape[-1], t.shape[-1]
     batch = x.shape[:-2]
-    design = np.concatenate([x, np.ones(x.shape[:-1] + (1,))], axis=-1).reshape(-1, n, d_in + 1)
+    design = np.concatenate([x, np.ones(x.shape[:-1] + (1,))], axis=-1).reshape(
+        -1, n, d_in + 1
+    )
     rhs = t.reshape(-1, n, d_out)
     coef = np.empty((design.shape[0], d_in + 1, d_out))
     for k in range(design.shape[0]):
         coef[k], _, rank, _ = np.linalg.lstsq(design[k], rhs[k], rcond=None)
         if rank < d_in + 1:
             raise ValueError(
-                f"the affine fit is not determined: [inputs, 1] of fit {k} has rank {rank}, needs {d_in + 1} "
+                f"the affine fit is not determined: [inputs, 1] of fit {k} has rank "
+                f"{rank}, needs {d_in + 1} "
                 f"(at least {d_in + 1} samples that do not lie on a line)"
             )
     coef = coef.reshape(batch + (d_in + 1, d_out))
@@ -408,46 +435,69 @@ def run_trials(
     momentum: float = 0.9,
     **geometry: Any,
 ) -> TrialErrors:
-    """Run the §5.1 experiment for every trial of ``params``: per-trial mean and RMS heading error.
+    """Run the §5.1 experiment for every trial of ``params``: per-trial mean and RMS
+    heading error.
 
     Parameters
     ----------
     params : TrialParameters
-        One row per trial (e.g. :func:`table_5_1_parameters` or :func:`draw_parameters`).
+        One row per trial (e.g. :func:`table_5_1_parameters` or
+        :func:`draw_parameters`).
     rng : numpy.random.Generator
         Draws the noise and the initial weights.
     method : {"ann", "lsq"}
         ``ann``: train the thesis's linear 2-5-2 network; ``lsq``: the closed-form
-        least-squares affine map, which the trained network approaches (fitted for all trials
-        at once, vectorised).
+        least-squares affine map, which the trained network approaches (fitted for
+        all trials at once, vectorised).
     evaluation : {"fresh", "training"}
-        ``fresh``: the calibration is scored on a second turn with the same errors and a new
-        noise draw; ``training``: on the turn it was fitted to.
+        ``fresh``: the calibration is scored on a second turn with the same errors
+        and a new noise draw; ``training``: on the turn it was fitted to.
     n_headings, noise_fraction, noise_model, **geometry
         Passed to :func:`make_heading_data`.
     epochs, learning_rate, momentum
         Passed to :func:`train_calibration_net` (``method="ann"`` only).
     """
     if not isinstance(params, TrialParameters):
-        raise TypeError(f"params must be TrialParameters; got {type(params).__name__}")
+        raise TypeError(
+            f"params must be TrialParameters; got {type(params).__name__}"
+        )
     check_choice(method, "method", ("ann", "lsq"))
     check_choice(evaluation, "evaluation", ("fresh", "training"))
 
     def turn(k: int) -> HeadingData:
-        return make_heading_data(params.trial(k), rng=rng, n_headings=n_headings, noise_fraction=noise_fraction, noise_model=noise_model, **geometry)
+        return make_heading_data(
+            params.trial(k),
+            rng=rng,
+            n_headings=n_headings,
+            noise_fraction=noise_fraction,
+            noise_model=noise_model,
+            **geometry,
+        )
 
     fits = [turn(k) for k in range(len(params))]
     tests = [turn(k) for k in range(len(params))] if evaluation == "fresh" else fits
     alpha = fits[0].heading_deg
     x_test = np.stack([d.measured for d in tests])
     if method == "lsq":
-        a, c = affine_lstsq(np.stack([d.measured for d in fits]), np.stack([d.target for d in fits]))
+        a, c = affine_lstsq(
+            np.stack([d.measured for d in fits]), np.stack([d.target for d in fits])
+        )
         err = heading_errors_deg(apply_affine(x_test, a, c), alpha)
     else:
         rows = []
         for d, xt in zip(fits, x_test):
-            result, sx, st = train_calibration_net(d, rng=rng, epochs=epochs, learning_rate=learning_rate, momentum=momentum)
-            rows.append(heading_errors_deg(st.invert(ann.forward(result.net, sx.apply(xt))), alpha))
+            result, sx, st = train_calibration_net(
+                d,
+                rng=rng,
+                epochs=epochs,
+                learning_rate=learning_rate,
+                momentum=momentum,
+            )
+            rows.append(
+                heading_errors_deg(
+                    st.invert(ann.forward(result.net, sx.apply(xt))), alpha
+                )
+            )
         err = np.stack(rows)
     return TrialErrors(err.mean(axis=-1), np.sqrt(np.mean(err**2, axis=-1)), method)
 

@@ -149,7 +149,8 @@ def _states(x: ArrayLike, name: str = "x") -> NDArray[np.float64]:
 
 
 def derivative(x: ArrayLike, params: AttitudeParams) -> NDArray[np.float64]:
-    """The time derivative of the state, the right-hand side of eq. 5.1 before the Euler step.
+    """The time derivative of the state, the right-hand side of eq. 5.1 before the
+    Euler step.
 
     Parameters
     ----------
@@ -217,14 +218,16 @@ def gravity_gradient_torque(x: ArrayLike, params: AttitudeParams) -> tuple[NDArr
 
 
 def step(x: ArrayLike, params: AttitudeParams) -> NDArray[np.float64]:
-    """One Euler-forward step of eq. 5.1: x + Delta t * derivative(x), shape (..., 6)."""
+    """One Euler-forward step of eq. 5.1: x + Delta t * derivative(x), shape (...,
+    6)."""
     p = _check_params(params)
     x = _states(x)
     return x + p.time_step_s * _derivative(x, p)
 
 
 def jacobian(x: ArrayLike, params: AttitudeParams) -> NDArray[np.float64]:
-    """The Jacobian F = d step / d x of eq. 5.1 (the thesis's F_u), shape (..., 6, 6).
+    """The Jacobian F = d step / d x of eq. 5.1 (the thesis's F_u), shape (..., 6,
+    6).
 
     Parameters
     ----------
@@ -264,7 +267,9 @@ def jacobian(x: ArrayLike, params: AttitudeParams) -> NDArray[np.float64]:
     F[..., 5, 3] = ((jx - jy) * wy + sz * hm) / jz
     F[..., 5, 4] = (jx - jy) * wx / jz
     if p.gravity_gradient:
-        F[..., 3:, :3] = gravity_gradient_torque(x, p)[1] / np.array(p.inertia_kg_m2)[:, None]
+        F[..., 3:, :3] = (
+            gravity_gradient_torque(x, p)[1] / np.array(p.inertia_kg_m2)[:, None]
+        )
     F *= dt
     F += np.eye(6)
     return F

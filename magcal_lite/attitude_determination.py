@@ -70,26 +70,32 @@ def _rotations(value: ArrayLike, name: str) -> NDArray[np.float64]:
     return A
 
 
-def triad(b1: ArrayLike, b2: ArrayLike, r1: ArrayLike, r2: ArrayLike) -> NDArray[np.float64]:
-    r"""The TRIAD attitude matrix from two vector pairs (Black 1964; Shuster & Oh 1981).
+def triad(
+    b1: ArrayLike, b2: ArrayLike, r1: ArrayLike, r2: ArrayLike
+) -> NDArray[np.float64]:
+    r"""The TRIAD attitude matrix from two vector pairs (Black 1964; Shuster & Oh
+    1981).
 
-    Two orthonormal triads are built from the body vectors and from the reference vectors,
+    Two orthonormal triads are built from the body vectors and from the reference
+    vectors,
 
     .. math::
 
         \mathbf t_1 = \hat{\mathbf v}_1,\quad
-        \mathbf t_2 = \frac{\mathbf v_1\times\mathbf v_2}{|\mathbf v_1\times\mathbf v_2|},\quad
+        \mathbf t_2 = \frac{\mathbf v_1\times\mathbf v_2}
+                           {|\mathbf v_1\times\mathbf v_2|},\quad
         \mathbf t_3 = \mathbf t_1\times\mathbf t_2,
 
-    and :math:`A = [\mathbf t_{1b}\ \mathbf t_{2b}\ \mathbf t_{3b}]\,
-    [\mathbf t_{1r}\ \mathbf t_{2r}\ \mathbf t_{3r}]^\mathsf{T}`. The first pair is matched
-    exactly (:math:`A\hat{\mathbf r}_1 = \hat{\mathbf b}_1`); the second only fixes the rotation
-    about it. Put the more accurate sensor first.
+    and :math:`A = [\mathbf t_{1b}\ \mathbf t_{2b}\ \mathbf t_{3b}]\, [\mathbf
+    t_{1r}\ \mathbf t_{2r}\ \mathbf t_{3r}]^\mathsf{T}`. The first pair is matched
+    exactly (:math:`A\hat{\mathbf r}_1 = \hat{\mathbf b}_1`); the second only fixes
+    the rotation about it. Put the more accurate sensor first.
 
     Parameters
     ----------
     b1, b2 : array_like, shape (..., 3)
-        The primary and secondary vectors measured in the body frame (any length, not zero).
+        The primary and secondary vectors measured in the body frame (any length, not
+        zero).
     r1, r2 : array_like, shape (..., 3)
         The same two vectors in the reference frame.
 
@@ -103,16 +109,24 @@ def triad(b1: ArrayLike, b2: ArrayLike, r1: ArrayLike, r2: ArrayLike) -> NDArray
     try:
         vecs = np.broadcast_arrays(*vecs)
     except ValueError:
-        raise ValueError(f"b1, b2, r1, r2 must broadcast together; got shapes {[v.shape for v in vecs]}") from None
+        raise ValueError(
+            "b1, b2, r1, r2 must broadcast together; got shapes "
+            f"{[v.shape for v in vecs]}"
+        ) from None
 
-    def frame(v1: NDArray[np.float64], v2: NDArray[np.float64], pair: str) -> NDArray[np.float64]:
+    def frame(
+        v1: NDArray[np.float64], v2: NDArray[np.float64], pair: str
+    ) -> NDArray[np.float64]:
         c = np.cross(v1, v2)
         s = np.linalg.norm(c, axis=-1, keepdims=True)
         if np.any(s < PARALLEL_TOLERANCE):
-            raise ValueError(f"{pair} are parallel (or anti-parallel) in {int(np.sum(s < PARALLEL_TOLERANCE))} case(s):"
-                             " two non-parallel vectors are needed to fix an attitude")
+            raise ValueError(
+                f"{pair} are parallel (or anti-parallel) in "
+                f"{int(np.sum(s < PARALLEL_TOLERANCE))} case(s):"
+                " two non-parallel vectors are needed to fix an attitude"
+            )
         t2 = c / s
-        return np.stack([v1, t2, np.cross(v1, t2)], axis=-1)       # columns t1, t2, t3
+        return np.stack([v1, t2, np.cross(v1, t2)], axis=-1)  # columns t1, t2, t3
 
     body = frame(vecs[0], vecs[1], "b1 and b2")
     ref = frame(vecs[2], vecs[3], "r1 and r2")
@@ -175,8 +189,11 @@ def wahba_loss(A: ArrayLike, body: ArrayLike, reference: ArrayLike, weights: Arr
     return 0.5 * np.einsum("...k,...k->...", w, np.sum(resid**2, axis=-1))
 
 
-def wahba_svd(body: ArrayLike, reference: ArrayLike, weights: ArrayLike | None = None) -> NDArray[np.float64]:
-    r"""The attitude that minimises Wahba's loss, by the singular value decomposition (Markley 1988).
+def wahba_svd(
+    body: ArrayLike, reference: ArrayLike, weights: ArrayLike | None = None
+) -> NDArray[np.float64]:
+    r"""The attitude that minimises Wahba's loss, by the singular value decomposition
+    (Markley 1988).
 
     With :math:`B = U\Sigma V^\mathsf{T}`, the optimum among proper rotations is
     :math:`A = U\operatorname{diag}(1, 1, \det U\det V)\,V^\mathsf{T}`.
@@ -188,8 +205,9 @@ def wahba_svd(body: ArrayLike, reference: ArrayLike, weights: ArrayLike | None =
     reference : array_like, shape (..., n, 3)
         The same directions in the reference frame (broadcast against ``body``).
     weights : array_like, shape (..., n), optional
-        Non-negative weights; for sensors of direction noise sigma_i (rad), 1/sigma_i^2 makes the
-        solution the maximum-likelihood attitude. Default: all 1.
+        Non-negative weights; for sensors of direction noise sigma_i (rad),
+        1/sigma_i^2 makes the solution the maximum-likelihood attitude. Default: all
+        1.
 
     Returns
     -------
@@ -229,13 +247,17 @@ def davenport_matrix(body: ArrayLike, reference: ArrayLike, weights: ArrayLike |
     return K
 
 
-def q_method(body: ArrayLike, reference: ArrayLike, weights: ArrayLike | None = None) -> NDArray[np.float64]:
-    r"""The optimal quaternion of Wahba's problem by Davenport's q-method, scalar last, shape (..., 4).
+def q_method(
+    body: ArrayLike, reference: ArrayLike, weights: ArrayLike | None = None
+) -> NDArray[np.float64]:
+    r"""The optimal quaternion of Wahba's problem by Davenport's q-method, scalar
+    last, shape (..., 4).
 
-    The quaternion that maximises :math:`\mathbf q^\mathsf{T}K\mathbf q` on the unit sphere is the
-    eigenvector of :func:`davenport_matrix` for its largest eigenvalue
-    :math:`\lambda_{\max} = \sum_i w_i - L_{\min}`. The sign is chosen so that :math:`q_4 \ge 0`.
-    Arguments as :func:`wahba_svd`; :func:`quaternion_to_dcm` turns the result into A.
+    The quaternion that maximises :math:`\mathbf q^\mathsf{T}K\mathbf q` on the unit
+    sphere is the eigenvector of :func:`davenport_matrix` for its largest eigenvalue
+    :math:`\lambda_{\max} = \sum_i w_i - L_{\min}`. The sign is chosen so that
+    :math:`q_4 \ge 0`. Arguments as :func:`wahba_svd`; :func:`quaternion_to_dcm`
+    turns the result into A.
     """
     K = davenport_matrix(body, reference, weights)
     _, vec = np.linalg.eigh(K)

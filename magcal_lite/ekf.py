@@ -117,30 +117,40 @@ class ExtendedKalmanFilter(FilterObject):
         return model_result(fn(self.x), name, shape, self.x.shape[:-1] + shape)
 
     def predict(self) -> None:
-        """Time update, eqs. 4.30-4.31: x = f(x), P = F P F^T + Q with F at the old x."""
+        """Time update, eqs. 4.30-4.31: x = f(x), P = F P F^T + Q with F at the old
+        x."""
         F = self._jacobian(self.F_jacobian, "F_jacobian", self.dim_x)
         fx = model_result(self.f(self.x), "f", self.x.shape)
         self.x, self.P = kalman._predict(self.x, self.P, F, self.Q, fx=fx)
 
-    def update(self, z: ArrayLike, h: Function | None = None, H_jacobian: Function | None = None) -> bool:
-        """Measurement update, eqs. 4.32-4.34 in Joseph form; returns whether it was applied.
+    def update(
+        self,
+        z: ArrayLike,
+        h: Function | None = None,
+        H_jacobian: Function | None = None,
+    ) -> bool:
+        """Measurement update, eqs. 4.32-4.34 in Joseph form; returns whether it was
+        applied.
 
-        After the update ``y``, ``S``, ``K`` and ``nis`` hold the innovation z - h(x-), its
-        covariance, the gain and the NIS y^T S^-1 y.
+        After the update ``y``, ``S``, ``K`` and ``nis`` hold the innovation z -
+        h(x-), its covariance, the gain and the NIS y^T S^-1 y.
 
         Parameters
         ----------
         z : array_like, shape (m,), or (N, m) for a batch
-            The measurement. A row holding NaN (a telemetry gap) is skipped: x and P keep their
-            predicted values, ``y`` and ``nis`` are NaN and ``K`` zero.
+            The measurement. A row holding NaN (a telemetry gap) is skipped: x and P
+            keep their predicted values, ``y`` and ``nis`` are NaN and ``K`` zero.
         h, H_jacobian : callable, optional
-            Use these instead of the constructor's for this update (a time-varying measurement).
+            Use these instead of the constructor's for this update (a time-varying
+            measurement).
 
         Returns
         -------
         bool
-            Whether the measurement was applied (in a batch: to at least one trial), as
-            :meth:`magcal_lite.kalman.KalmanFilter.update` and the UKF's ``update`` return.
+            Whether the measurement was applied (in a batch: to at least one trial),
+            as
+            :meth:`magcal_lite.kalman.KalmanFilter.update` and the UKF's ``update``
+            return.
         """
         m = self.dim_z
         lead = self.x.shape[:-1]
@@ -149,7 +159,9 @@ class ExtendedKalmanFilter(FilterObject):
             raise ValueError(f"z must have shape {lead + (m,)}; got shape {z.shape}")
         hx = model_result((h or self.h)(self.x), "h", lead + (m,))
         H = self._jacobian(H_jacobian or self.H_jacobian, "H_jacobian", m)
-        self.x, self.P, self.y, self.S, self.K, self.nis = kalman._update(self.x, self.P, z, H, self.R, hx=hx)
+        self.x, self.P, self.y, self.S, self.K, self.nis = kalman._update(
+            self.x, self.P, z, H, self.R, hx=hx
+        )
         return bool(not np.isnan(z).any(axis=-1).all())
 
 
@@ -246,16 +258,18 @@ def thesis_filter(
     q_scale: float = C.EKF_Q_SCALE,
     p0_scale: float = C.EKF_P0_SCALE,
 ) -> ExtendedKalmanFilter | BatchExtendedKalmanFilter:
-    """The thesis's EKF of section 5.2.2 on eq. 5.1: EKF1 (all six states measured) or EKF2.
+    """The thesis's EKF of section 5.2.2 on eq. 5.1: EKF1 (all six states measured)
+    or EKF2.
 
-    H selects ``measured_states`` (EKF1: all six, H = I6; EKF2: the rates, (3, 4, 5));
-    P0 = 10 I6, Q = 0.001 I6 (``p0_scale``, ``q_scale``: the named defaults of
-    :mod:`magcal_lite.constants`), R = diag(sigma^2) of the measured states with the thesis's
-    sigmas read in ``sigma_unit``; x0 = the initial state of ``params``. The thesis gives no
-    units for P0 and Q; in the state's units they are 10 rad^2 and 0.001 rad^2 per step for the
-    angles, 10 (rad/s)^2 and 0.001 (rad/s)^2 per step for the rates. R is in rad^2 and (rad/s)^2,
-    from the printed sigmas read in degrees by default.
-    The filter counts roll crossings of +/-90 deg (``roll_index=0``).
+    H selects ``measured_states`` (EKF1: all six, H = I6; EKF2: the rates, (3, 4,
+    5)); P0 = 10 I6, Q = 0.001 I6 (``p0_scale``, ``q_scale``: the named defaults of
+    :mod:`magcal_lite.constants`), R = diag(sigma^2) of the measured states with the
+    thesis's sigmas read in ``sigma_unit``; x0 = the initial state of ``params``. The
+    thesis gives no units for P0 and Q; in the state's units they are 10 rad^2 and
+    0.001 rad^2 per step for the angles, 10 (rad/s)^2 and 0.001 (rad/s)^2 per step
+    for the rates. R is in rad^2 and (rad/s)^2, from the printed sigmas read in
+    degrees by default. The filter counts roll crossings of +/-90 deg
+    (``roll_index=0``).
 
     Parameters
     ----------
@@ -266,7 +280,8 @@ def thesis_filter(
         How to read 0.0289 and 0.0069 (default degrees); see
         :func:`magcal_lite.attitude.thesis_measurement_std`.
     n_trials : int, optional
-        Return a :class:`BatchExtendedKalmanFilter` of this many trials instead of one filter.
+        Return a :class:`BatchExtendedKalmanFilter` of this many trials instead of
+        one filter.
     q_scale, p0_scale : float
         Q = q_scale I6 and P0 = p0_scale I6 (default the thesis's 0.001 and 10).
     """
@@ -292,10 +307,19 @@ def thesis_filter(
 
     if n_trials is None:
         return ExtendedKalmanFilter(f, F, h, H_jacobian, Q, R, x0, P0, roll_index=0)
-    if isinstance(n_trials, bool) or not isinstance(n_trials, (int, np.integer)) or n_trials < 1:
-        raise ValueError(f"n_trials must be a positive integer or None; got {n_trials!r}")
-    batch = BatchExtendedKalmanFilter(f, F, h, H_jacobian, Q, R, np.tile(x0, (int(n_trials), 1)), P0, roll_index=0)
-    return _kernels.mark_attitude(batch, p, tuple(idx))    # run_filter may then use the compiled kernel
+    if (
+        isinstance(n_trials, bool)
+        or not isinstance(n_trials, (int, np.integer))
+        or n_trials < 1
+    ):
+        raise ValueError(
+            f"n_trials must be a positive integer or None; got {n_trials!r}"
+        )
+    batch = BatchExtendedKalmanFilter(
+        f, F, h, H_jacobian, Q, R, np.tile(x0, (int(n_trials), 1)), P0, roll_index=0
+    )
+    # run_filter may then use the compiled kernel
+    return _kernels.mark_attitude(batch, p, tuple(idx))
 
 
 def observability_rank(F: ArrayLike, H: ArrayLike) -> int:
@@ -395,7 +419,9 @@ class BiasEKFModel:
         H = np.zeros(x.shape[:-1] + (q + 3, 9))
         for row, i in enumerate(self.measured_states):
             H[..., row, i] = 1.0
-        dA = attitude._dcm_partials((x[..., 0], x[..., 1], x[..., 2]), self.params.dcm_form)
+        dA = attitude._dcm_partials(
+            (x[..., 0], x[..., 1], x[..., 2]), self.params.dcm_form
+        )
         H[..., q:, :3] = np.swapaxes(dA @ M, -1, -2)     # column j: dA/d(angle j) M
         H[..., q:, 6:] = np.eye(3)
         return H

@@ -247,32 +247,51 @@ def ann_residual(params: ann_calibration.TrialParameters, rng: np.random.Generat
     return ResidualCalibration("ANN", bias, E)
 
 
-def course_residuals(n_trials: int, rng: np.random.Generator, *, setup: comparison.EstimationSetup | None = None,
-                     ann_params: ann_calibration.TrialParameters | None = None,
-                     include_ann: bool = True) -> dict[str, ResidualCalibration]:
-    """The residual errors of the calibrations the course builds, from their own functions.
+def course_residuals(
+    n_trials: int,
+    rng: np.random.Generator,
+    *,
+    setup: comparison.EstimationSetup | None = None,
+    ann_params: ann_calibration.TrialParameters | None = None,
+    include_ann: bool = True,
+) -> dict[str, ResidualCalibration]:
+    """The residual errors of the calibrations the course builds, from their own
+    functions.
 
-    ``LS`` is eq. 5.4 with the measured attitude (GYRO+LS), ``EKF+LS`` eq. 5.4 with EKF1's
-    attitude, ``attitude-independent`` the Gauss-Newton bias from field magnitudes (converged
-    trials only), all on the same ``n_trials`` trials of ``setup`` (Table 5.2's by default, so its
-    magnetometer noise and attitude-noise reading are the comparison's); ``ANN`` is
-    :func:`ann_residual` on ``ann_params`` (Table 5.1's ten rows by default). The estimators of
-    Tables 5.2-5.3 estimate a bias only, so their matrix error E is zero. The ANN's experiment
-    does not depend on ``setup``: ``include_ann=False`` leaves it out (e.g. for a second table's
+    ``LS`` is eq. 5.4 with the measured attitude (GYRO+LS), ``EKF+LS`` eq. 5.4 with
+    EKF1's attitude, ``attitude-independent`` the Gauss-Newton bias from field
+    magnitudes (converged trials only), all on the same ``n_trials`` trials of
+    ``setup`` (Table 5.2's by default, so its magnetometer noise and attitude-noise
+    reading are the comparison's); ``ANN`` is :func:`ann_residual` on ``ann_params``
+    (Table 5.1's ten rows by default). The estimators of Tables 5.2-5.3 estimate a
+    bias only, so their matrix error E is zero. The ANN's experiment does not depend
+    on ``setup``: ``include_ann=False`` leaves it out (e.g. for a second table's
     setup), and the other entries are unchanged for the same ``rng``.
     """
     s = comparison.EstimationSetup.table("5.2") if setup is None else setup
     if not isinstance(include_ann, bool):
-        raise TypeError(f"include_ann must be a bool; got {type(include_ann).__name__}")
+        raise TypeError(
+            f"include_ann must be a bool; got {type(include_ann).__name__}"
+        )
     check_rng(rng)
-    data = comparison.simulate_estimation(s, as_count(n_trials, "n_trials", minimum=2), rng)
+    data = comparison.simulate_estimation(
+        s, as_count(n_trials, "n_trials", minimum=2), rng
+    )
     true = np.array(s.true_bias_G)
     out: dict[str, ResidualCalibration] = {}
     if include_ann:
-        params = ann_calibration.table_5_1_parameters() if ann_params is None else ann_params
+        params = (
+            ann_calibration.table_5_1_parameters()
+            if ann_params is None
+            else ann_params
+        )
         out["ANN"] = ann_residual(params, rng)
-    estimates = {"LS": comparison.ls_bias(data, comparison.method_attitudes(data, "GYRO+LS")),
-                 "EKF+LS": comparison.ls_bias(data, comparison.method_attitudes(data, "EKF1+LS"))}
+    estimates = {
+        "LS": comparison.ls_bias(data, comparison.method_attitudes(data, "GYRO+LS")),
+        "EKF+LS": comparison.ls_bias(
+            data, comparison.method_attitudes(data, "EKF1+LS")
+        ),
+    }
     ai, _, converged = comparison.attitude_independent_bias(data)
     estimates["attitude-independent"] = ai[converged]
     for name, est in estimates.items():
@@ -375,23 +394,47 @@ def distance_for_field_m(moment_Am2: ArrayLike, field_nT: ArrayLike) -> NDArray[
     return np.cbrt(2 * C.MU0_OVER_4PI_T_M_PER_A * m / (b * 1e-9))
 
 
-def magnetometer_filter(data: comparison.EstimationData, *, measured_states: Sequence[int] = (3, 4, 5),
-                        p0_diag: ArrayLike | None = None, q_state: float = C.EKF_Q_SCALE) -> ekf.FilterHistory:
-    """The nine-state EKF (``ekf.BiasEKFModel``) on the comparison's data: attitude, rates and bias.
+def magnetometer_filter(
+    data: comparison.EstimationData,
+    *,
+    measured_states: Sequence[int] = (3, 4, 5),
+    p0_diag: ArrayLike | None = None,
+    q_state: float = C.EKF_Q_SCALE,
+) -> ekf.FilterHistory:
+    """The nine-state EKF (``ekf.BiasEKFModel``) on the comparison's data: attitude,
+    rates and bias.
 
-    With the default ``measured_states`` it measures the rates and the magnetometer only, the
-    situation of an eclipse (no sun sensor). Q = ``q_state`` on the six attitude states (default
-    the thesis's 0.001 per step, rad^2 and (rad/s)^2), 0 on the constant bias; R = the thesis's sigmas on the measured states (in the setup's
-    ``sigma_unit``) and sigma_m^2 on the magnetometer; P0 = ``p0_diag`` (default: an informed P0,
-    0.1 rad on the angles, 1e-3 rad/s on the rates and 0.05 G on the bias, standard deviations).
+    With the default ``measured_states`` it measures the rates and the magnetometer
+    only, the situation of an eclipse (no sun sensor). Q = ``q_state`` on the six
+    attitude states (default the thesis's 0.001 per step, rad^2 and (rad/s)^2), 0 on
+    the constant bias; R = the thesis's sigmas on the measured states (in the setup's
+    ``sigma_unit``) and sigma_m^2 on the magnetometer; P0 = ``p0_diag`` (default: an
+    informed P0, 0.1 rad on the angles, 1e-3 rad/s on the rates and 0.05 G on the
+    bias, standard deviations).
     """
     if not isinstance(data, comparison.EstimationData):
         raise TypeError(f"data must be EstimationData; got {type(data).__name__}")
-    model = ekf.BiasEKFModel(data.setup.params, data.reference_field_G, measured_states=tuple(measured_states))
+    model = ekf.BiasEKFModel(
+        data.setup.params,
+        data.reference_field_G,
+        measured_states=tuple(measured_states),
+    )
     p0 = np.square(C.INFORMED_P0_STD) if p0_diag is None else p0_diag
-    kf = ekf.bias_filter(model, data.setup.magnetometer_std_G, data.n_trials, sigma_unit=data.setup.sigma_unit,
-                         p0_diag=p0, q_state=q_state)
-    z = np.concatenate([data.measured_states[:, 1:, list(model.measured_states)], data.magnetometer_G[:, 1:]], axis=-1)
+    kf = ekf.bias_filter(
+        model,
+        data.setup.magnetometer_std_G,
+        data.n_trials,
+        sigma_unit=data.setup.sigma_unit,
+        p0_diag=p0,
+        q_state=q_state,
+    )
+    z = np.concatenate(
+        [
+            data.measured_states[:, 1:, list(model.measured_states)],
+            data.magnetometer_G[:, 1:],
+        ],
+        axis=-1,
+    )
     return ekf.run_filter(kf, z, measurement_model=model.measurement_model)
 
 

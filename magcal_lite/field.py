@@ -94,7 +94,8 @@ def dipole_field(
     .. math::
 
         \mathbf M = \frac{M_D}{r^3}
-        \begin{bmatrix} a_1\cos u + a_2\sin u \\ a_3 \\ -2(a_1\sin u - a_2\cos u)\end{bmatrix}
+        \begin{bmatrix} a_1\cos u + a_2\sin u \\ a_3 \\
+                        -2(a_1\sin u - a_2\cos u)\end{bmatrix}
 
     Parameters
     ----------
@@ -103,42 +104,61 @@ def dipole_field(
     unit : {"G", "nT", "T"}
         Unit of the result; the thesis works in gauss.
     inclination_deg, delta_deg, lambda_deg : float
-        Orbit inclination i, dipole tilt delta, and lambda*, deg (thesis values by default).
+        Orbit inclination i, dipole tilt delta, and lambda*, deg (thesis values by
+        default).
     altitude_km : float
         Orbit altitude above the thesis's Earth radius of 6378.140 km, km.
     moment : float
         Dipole strength M_D = mu0 m / (4 pi), T m^3 (the thesis's "Wb m").
     t_s : array_like, optional
-        Time of each sample, s, broadcastable against ``u_deg``. Given, lambda* turns with the
-        Earth, lambda*(t) = ``lambda_deg`` - omega_E t (omega_E = 7.292e-5 rad/s), as the
-        thesis's definition of lambda* (the node's longitude minus the dipole's) implies, and
-        eq. 2.1 is then the exact field of the rotating dipole. None (the default, as in the
-        thesis's runs) freezes lambda* at ``lambda_deg``.
+        Time of each sample, s, broadcastable against ``u_deg``. Given, lambda* turns
+        with the Earth, lambda*(t) = ``lambda_deg`` - omega_E t (omega_E = 7.292e-5
+        rad/s), as the thesis's definition of lambda* (the node's longitude minus the
+        dipole's) implies, and eq. 2.1 is then the exact field of the rotating
+        dipole. None (the default, as in the thesis's runs) freezes lambda* at
+        ``lambda_deg``.
 
     Returns
     -------
-    numpy.ndarray, shape ``np.broadcast_shapes(np.shape(u_deg), np.shape(t_s)) + (3,)``
+    numpy.ndarray, shape ``np.broadcast_shapes(np.shape(u_deg), np.shape(t_s)) +
+    (3,)``
         Components in the orbit frame (x along track, y orbit normal, z radial up).
     """
     u = np.radians(as_float_array(u_deg, "u_deg"))
     check_choice(unit, "unit", C.TESLA_PER_UNIT)
     alt = as_scalar(altitude_km, "altitude_km")
     if C.EARTH_RADIUS_KM + alt < MIN_RADIUS_KM:
-        raise ValueError(f"altitude_km must put the orbit outside the Earth's core (radius >= {MIN_RADIUS_KM} km); got {alt}")
+        raise ValueError(
+            "altitude_km must put the orbit outside the Earth's core (radius >= "
+            f"{MIN_RADIUS_KM} km); got {alt}"
+        )
     m_d = as_scalar(moment, "moment", positive=True)
-    inc, delta, lam = (as_scalar(v, n) for v, n in ((inclination_deg, "inclination_deg"), (delta_deg, "delta_deg"), (lambda_deg, "lambda_deg")))
+    inc, delta, lam = (
+        as_scalar(v, n)
+        for v, n in (
+            (inclination_deg, "inclination_deg"),
+            (delta_deg, "delta_deg"),
+            (lambda_deg, "lambda_deg"),
+        )
+    )
     if t_s is not None:
         t = as_float_array(t_s, "t_s")
         try:
             u, t = np.broadcast_arrays(u, t)
         except ValueError:
-            raise ValueError(f"t_s {t.shape} must broadcast against u_deg {u.shape}") from None
+            raise ValueError(
+                f"t_s {t.shape} must broadcast against u_deg {u.shape}"
+            ) from None
         lam = lam - np.degrees(C.EARTH_ROTATION_RAD_S * t)
     a1, a2, a3 = _coefficients(inc, delta, lam)
     r_m = (C.EARTH_RADIUS_KM + alt) * 1e3
     b0 = m_d / r_m**3 / C.TESLA_PER_UNIT[unit]
     return b0 * np.stack(
-        np.broadcast_arrays(a1 * np.cos(u) + a2 * np.sin(u), a3, -2.0 * (a1 * np.sin(u) - a2 * np.cos(u))),
+        np.broadcast_arrays(
+            a1 * np.cos(u) + a2 * np.sin(u),
+            a3,
+            -2.0 * (a1 * np.sin(u) - a2 * np.cos(u)),
+        ),
         axis=-1,
     )
 

@@ -212,29 +212,42 @@ def _full_start(m: NDArray[np.float64], H: NDArray[np.float64], s: float) -> tup
     return np.concatenate([ell.centre, [(P - np.eye(3))[i, j] for i, j in _D_INDEX]]), note
 
 
-def estimate_full_calibration(measured: ArrayLike, reference_norm: ArrayLike, noise_std: float, *,
-                              max_iterations: int = 100, tolerance: float = 1e-5, warn_condition: float = 1e4,
-                              initial: ArrayLike | None = None) -> FullCalibration:
-    r"""Bias and symmetric D from field magnitudes alone, by Levenberg-Marquardt (9 parameters).
+def estimate_full_calibration(
+    measured: ArrayLike,
+    reference_norm: ArrayLike,
+    noise_std: float,
+    *,
+    max_iterations: int = 100,
+    tolerance: float = 1e-5,
+    warn_condition: float = 1e4,
+    initial: ArrayLike | None = None,
+) -> FullCalibration:
+    r"""Bias and symmetric D from field magnitudes alone, by Levenberg-Marquardt (9
+    parameters).
 
-    Model: :math:`|(I + D)(\mathbf m_k - \mathbf b)| = H_k` up to noise (Alonso & Shuster's complete
-    calibration; Crassidis et al. 2005). A linear least-squares start on the quadric coefficients,
-    then :func:`magcal_lite.scalar_calibration.levenberg_marquardt`, whose cost never increases, on the residuals
-    of :func:`full_calibration_residuals` each divided by the standard deviation that the current
-    parameters imply, :math:`\rho_k = r_k/\sigma_k(\boldsymbol\theta)` (the Jacobian includes
-    the derivative of :math:`\sigma_k`). Weights held fixed would let the fit lower the cost by
-    shrinking :math:`I + D`, which shrinks the residuals' noise with it: on partial coverage the
-    fixed-weight cost has its minimum far from the truth. A rotation of the sensor axes cannot be
-    found without attitude, so ``D`` is symmetric by construction. When ``reference_norm`` is constant (a turntable) the linear start
-    has no scale and the solver starts from :func:`fit_ellipsoid`; when the linear start fails on
-    data whose magnitude varies (partial coverage), it also starts there: a poor start, which the
-    damped solver corrects (a RuntimeWarning names the start if it does not converge).
+    Model: :math:`|(I + D)(\mathbf m_k - \mathbf b)| = H_k` up to noise (Alonso &
+    Shuster's complete calibration; Crassidis et al. 2005). A linear least-squares
+    start on the quadric coefficients, then
+    :func:`magcal_lite.scalar_calibration.levenberg_marquardt`, whose cost never
+    increases, on the residuals of :func:`full_calibration_residuals` each divided by
+    the standard deviation that the current parameters imply, :math:`\rho_k =
+    r_k/\sigma_k(\boldsymbol\theta)` (the Jacobian includes the derivative of
+    :math:`\sigma_k`). Weights held fixed would let the fit lower the cost by
+    shrinking :math:`I + D`, which shrinks the residuals' noise with it: on partial
+    coverage the fixed-weight cost has its minimum far from the truth. A rotation of
+    the sensor axes cannot be found without attitude, so ``D`` is symmetric by
+    construction. When ``reference_norm`` is constant (a turntable) the linear start
+    has no scale and the solver starts from :func:`fit_ellipsoid`; when the linear
+    start fails on data whose magnitude varies (partial coverage), it also starts
+    there: a poor start, which the damped solver corrects (a RuntimeWarning names the
+    start if it does not converge).
 
     The observability is judged at the solution, from its Fisher information: an
-    :class:`UnobservableWarning` names the weakest combination when the condition number of the
-    information's correlation form exceeds ``warn_condition``. Readings that vary across some
-    direction by no more than the noise (a single plane) leave parameters truly unobservable and
-    are refused with a ValueError naming the direction.
+    :class:`UnobservableWarning` names the weakest combination when the condition
+    number of the information's correlation form exceeds ``warn_condition``. Readings
+    that vary across some direction by no more than the noise (a single plane) leave
+    parameters truly unobservable and are refused with a ValueError naming the
+    direction.
 
     Parameters
     ----------
@@ -247,12 +260,13 @@ def estimate_full_calibration(measured: ArrayLike, reference_norm: ArrayLike, no
     max_iterations : int
         Damped steps allowed in each pass.
     tolerance : float
-        Converged when a Gauss-Newton step would move the estimate by less than this many
-        standard deviations.
+        Converged when a Gauss-Newton step would move the estimate by less than this
+        many standard deviations.
     warn_condition : float
         Warn above this condition number of the information at the solution.
     initial : array_like, shape (9,), optional
-        Start here, ``(b, D_xx, D_yy, D_zz, D_xy, D_xz, D_yz)``, instead of the linear start.
+        Start here, ``(b, D_xx, D_yy, D_zz, D_xy, D_xz, D_yz)``, instead of the
+        linear start.
     """
     m, H, s = _scalar_inputs(measured, reference_norm, noise_std, 9)
     if m.ndim != 2:
@@ -264,23 +278,49 @@ def estimate_full_calibration(measured: ArrayLike, reference_norm: ArrayLike, no
         start = "the given start"
         theta = as_float_array(initial, "initial")
         if theta.shape != (9,):
-            raise ValueError(f"initial must have shape (9,), (b, D_xx, D_yy, D_zz, D_xy, D_xz, D_yz); got {theta.shape}")
-    fit = levenberg_marquardt(lambda th: _full_weighted(th, m, H, s), theta, tolerance=tolerance,
-                              max_iterations=max_iterations)
+            raise ValueError(
+                "initial must have shape (9,), (b, D_xx, D_yy, D_zz, D_xy, D_xz, "
+                f"D_yz); got {theta.shape}"
+            )
+    fit = levenberg_marquardt(
+        lambda th: _full_weighted(th, m, H, s),
+        theta,
+        tolerance=tolerance,
+        max_iterations=max_iterations,
+    )
     theta, converged = fit.x, fit.converged
     _, J, var, _ = _full_model(theta, m, H, s)
     F = J.T @ (J / var[:, None])
     scale = np.sqrt(np.diag(F))
     observability = weak_direction(F / np.outer(scale, scale))
     if not converged:
-        warnings.warn(f"Levenberg-Marquardt did not converge in {max_iterations} steps from {start}; the "
-                      "observability is judged where it stopped", RuntimeWarning, stacklevel=2)
-    # The parameters have different units: judge the condition of the correlation form of F.
-    _warn_if_weak(F / np.outer(scale, scale), FULL_PARAMETER_NAMES, warn_condition, at="at the solution")
-    return FullCalibration(bias=theta[:3], D=symmetric_from_vector(theta[3:]), covariance=np.linalg.inv(F),
-                           parameter_names=list(FULL_PARAMETER_NAMES), iterations=fit.iterations,
-                           converged=converged, cost=fit.cost, fisher_information=F, observability=observability,
-                           cost_history=fit.cost_history)
+        warnings.warn(
+            f"Levenberg-Marquardt did not converge in {max_iterations} steps from "
+            f"{start}; the "
+            "observability is judged where it stopped",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    # The parameters have different units: judge the condition of the correlation
+    # form of F.
+    _warn_if_weak(
+        F / np.outer(scale, scale),
+        FULL_PARAMETER_NAMES,
+        warn_condition,
+        at="at the solution",
+    )
+    return FullCalibration(
+        bias=theta[:3],
+        D=symmetric_from_vector(theta[3:]),
+        covariance=np.linalg.inv(F),
+        parameter_names=list(FULL_PARAMETER_NAMES),
+        iterations=fit.iterations,
+        converged=converged,
+        cost=fit.cost,
+        fisher_information=F,
+        observability=observability,
+        cost_history=fit.cost_history,
+    )
 
 
 # --- the algebraic ellipsoid fit -------------------------------------------------------------------
@@ -316,23 +356,27 @@ class EllipsoidFit:
 
 
 def fit_ellipsoid(measured: ArrayLike) -> EllipsoidFit:
-    r"""Ellipsoid-specific algebraic fit (Li & Griffiths, 2004), with no reference field.
+    r"""Ellipsoid-specific algebraic fit (Li & Griffiths, 2004), with no reference
+    field.
 
-    Fits :math:`a x^2 + b y^2 + c z^2 + 2fyz + 2gxz + 2hxy + 2px + 2qy + 2rz + d = 0` by
-    minimising the algebraic distance :math:`|D\mathbf v|^2` under :math:`4J - I^2 = 1`
-    (:math:`I = a + b + c`, :math:`J = ab + bc + ca - f^2 - g^2 - h^2`), which forces an ellipsoid;
-    a generalised eigenproblem. Assumes the true field magnitude is constant over the data.
+    Fits :math:`a x^2 + b y^2 + c z^2 + 2fyz + 2gxz + 2hxy + 2px + 2qy + 2rz + d = 0`
+    by minimising the algebraic distance :math:`|D\mathbf v|^2` under :math:`4J - I^2
+    = 1` (:math:`I = a + b + c`, :math:`J = ab + bc + ca - f^2 - g^2 - h^2`), which
+    forces an ellipsoid; a generalised eigenproblem. Assumes the true field magnitude
+    is constant over the data.
 
-    Its limits: the constraint :math:`4J > I^2` admits every ellipsoid whose shortest semi-axis is
-    at least half the longest (Li & Griffiths' condition), and beyond that ratio only some: it
-    excludes the flattened ones, :math:`4J - I^2 < 0` for semi-axes (1, 1, 1/3) for instance, while
-    (3, 1, 1) passes. Readings on an excluded ellipsoid are forced onto a rounder one, which
-    misses them by several per cent (10 % for (1, 1, 0.4), 15 % for (1, 1, 1/3)); the fit then warns
-    (:class:`EllipsoidFitWarning`) with the axis ratio the data call for, found by the
-    unconstrained quadric fit, and the misfit, ``radial_residual_rms``.
-    :func:`estimate_full_calibration` with a constant ``reference_norm`` starts from this fit and
-    refines it. Partial coverage of the sphere makes the quadric poorly determined (the fit may
-    then fail, or warn); readings on a plane or a conic are refused.
+    Its limits: the constraint :math:`4J > I^2` admits every ellipsoid whose shortest
+    semi-axis is at least half the longest (Li & Griffiths' condition), and beyond
+    that ratio only some: it excludes the flattened ones, :math:`4J - I^2 < 0` for
+    semi-axes (1, 1, 1/3) for instance, while (3, 1, 1) passes. Readings on an
+    excluded ellipsoid are forced onto a rounder one, which misses them by several
+    per cent (10 % for (1, 1, 0.4), 15 % for (1, 1, 1/3)); the fit then warns
+    (:class:`EllipsoidFitWarning`) with the axis ratio the data call for, found by
+    the unconstrained quadric fit, and the misfit, ``radial_residual_rms``.
+    :func:`estimate_full_calibration` with a constant ``reference_norm`` starts from
+    this fit and refines it. Partial coverage of the sphere makes the quadric poorly
+    determined (the fit may then fail, or warn); readings on a plane or a conic are
+    refused.
 
     Parameters
     ----------
@@ -341,18 +385,39 @@ def fit_ellipsoid(measured: ArrayLike) -> EllipsoidFit:
     """
     m = as_vectors(measured, "measured")
     if m.ndim != 2 or m.shape[0] < 10:
-        raise ValueError(f"measured must have shape (n, 3) with n >= 10; got {m.shape}")
+        raise ValueError(
+            f"measured must have shape (n, 3) with n >= 10; got {m.shape}"
+        )
     shift = m.mean(axis=0)
     scale = float(np.abs(m - shift).max())
     if scale == 0:
         raise ValueError("measured readings are all identical")
     x, y, z = ((m - shift) / scale).T
-    Dm = np.column_stack([x * x, y * y, z * z, 2 * y * z, 2 * x * z, 2 * x * y, 2 * x, 2 * y, 2 * z, np.ones_like(x)])
+    Dm = np.column_stack(
+        [
+            x * x,
+            y * y,
+            z * z,
+            2 * y * z,
+            2 * x * z,
+            2 * x * y,
+            2 * x,
+            2 * y,
+            2 * z,
+            np.ones_like(x),
+        ]
+    )
     S = Dm.T @ Dm
     S11, S12, S22 = S[:6, :6], S[:6, 6:], S[6:, 6:]
-    if np.linalg.cond(S22) > 1e12 or np.linalg.matrix_rank(Dm, tol=1e-10 * np.linalg.norm(Dm, 2)) < 9:
-        raise ValueError("the readings do not determine a quadric (too few distinct points, or all on a plane "
-                         "or a conic)")
+    if (
+        np.linalg.cond(S22) > 1e12
+        or np.linalg.matrix_rank(Dm, tol=1e-10 * np.linalg.norm(Dm, 2)) < 9
+    ):
+        raise ValueError(
+            "the readings do not determine a quadric (too few distinct points, or "
+            "all on a plane "
+            "or a conic)"
+        )
     C1 = np.array([[-1.0, 1.0, 1.0], [1.0, -1.0, 1.0], [1.0, 1.0, -1.0]])
     C = np.zeros((6, 6))
     C[:3, :3] = C1
@@ -360,13 +425,17 @@ def fit_ellipsoid(measured: ArrayLike) -> EllipsoidFit:
     Mred = S11 - S12 @ np.linalg.solve(S22, S12.T)
     _, V = np.linalg.eig(np.linalg.solve(C, Mred))
     V = np.real(V)
-    # Of the eigenvectors, those with v^T C v > 0 satisfy the ellipsoid constraint 4J - I^2 > 0;
-    # take the one of least algebraic distance v^T M v / v^T C v (Li & Griffiths: the positive
-    # eigenvalue; with exact data it is zero up to rounding, so choose by the constraint).
+    # Of the eigenvectors, those with v^T C v > 0 satisfy the ellipsoid constraint
+    # 4J - I^2 > 0; take the one of least algebraic distance v^T M v / v^T C v
+    # (Li & Griffiths: the positive eigenvalue; with exact data it is zero up to
+    # rounding, so choose by the constraint).
     q = np.einsum("ik,ij,jk->k", V, C, V)
     ok = np.where(q > 1e-12 * np.einsum("ik,ik->k", V, V))[0]
     if ok.size == 0:
-        raise ValueError("no ellipsoid fits these readings (no eigenvector satisfies 4J - I^2 > 0)")
+        raise ValueError(
+            "no ellipsoid fits these readings (no eigenvector satisfies 4J - I^2 > "
+            "0)"
+        )
     dist = np.einsum("ik,ij,jk->k", V[:, ok], Mred, V[:, ok]) / q[ok]
     v1 = V[:, ok[np.argmin(dist)]]
     v2 = -np.linalg.solve(S22, S12.T @ v1)
@@ -383,10 +452,16 @@ def fit_ellipsoid(measured: ArrayLike) -> EllipsoidFit:
         raise ValueError("the fitted quadric is not a real ellipsoid")
     coef = np.concatenate([v1, v2])
     d_n = np.column_stack([x, y, z]) - centre_n
-    misfit = float(np.sqrt(np.mean((np.sqrt(np.einsum("ki,ij,kj->k", d_n, Qn, d_n)) - 1) ** 2)))
+    misfit = float(
+        np.sqrt(np.mean((np.sqrt(np.einsum("ki,ij,kj->k", d_n, Qn, d_n)) - 1) ** 2))
+    )
     _warn_if_constrained(Dm, misfit)
-    return EllipsoidFit(centre=shift + scale * centre_n, shape_matrix=Qn / scale**2,
-                        coefficients=coef / np.linalg.norm(coef), radial_residual_rms=misfit)
+    return EllipsoidFit(
+        centre=shift + scale * centre_n,
+        shape_matrix=Qn / scale**2,
+        coefficients=coef / np.linalg.norm(coef),
+        radial_residual_rms=misfit,
+    )
 
 
 def _warn_if_constrained(Dm: NDArray[np.float64], misfit: float) -> None:

@@ -33,12 +33,15 @@ def _same_shape(a: ArrayLike, b: ArrayLike, name_a: str, name_b: str) -> tuple[N
         raise ValueError(f"{name_a} {x.shape} and {name_b} {y.shape} must broadcast together") from None
 
 
-def tilt_compensate(field: ArrayLike, roll_deg: ArrayLike, pitch_deg: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def tilt_compensate(
+    field: ArrayLike, roll_deg: ArrayLike, pitch_deg: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     r"""Project a body-frame field onto the horizontal plane, thesis eq. 2.2.
 
     .. math::
 
-        M_{xH} = M_x\cos\theta + M_y\sin\theta\sin\phi + M_z\cos\phi\sin\theta, \qquad
+        M_{xH} = M_x\cos\theta + M_y\sin\theta\sin\phi
+                 + M_z\cos\phi\sin\theta, \qquad
         M_{yH} = M_y\cos\phi - M_z\sin\phi
 
     Parameters
@@ -59,9 +62,16 @@ def tilt_compensate(field: ArrayLike, roll_deg: ArrayLike, pitch_deg: ArrayLike)
     try:
         np.broadcast_shapes(m.shape[:-1], phi.shape)
     except ValueError:
-        raise ValueError(f"roll_deg/pitch_deg {phi.shape} must broadcast against field {m.shape[:-1]}") from None
+        raise ValueError(
+            f"roll_deg/pitch_deg {phi.shape} must broadcast against field "
+            f"{m.shape[:-1]}"
+        ) from None
     mx, my, mz = m[..., 0], m[..., 1], m[..., 2]
-    mxh = mx * np.cos(theta) + my * np.sin(theta) * np.sin(phi) + mz * np.cos(phi) * np.sin(theta)
+    mxh = (
+        mx * np.cos(theta)
+        + my * np.sin(theta) * np.sin(phi)
+        + mz * np.cos(phi) * np.sin(theta)
+    )
     myh = my * np.cos(phi) - mz * np.sin(phi)
     return mxh, myh
 

@@ -155,28 +155,55 @@ def schmidt_legendre(max_degree: int, colatitude_deg: ArrayLike) -> tuple[NDArra
 
 
 def field_spherical(
-    radius_km: ArrayLike, colatitude_deg: ArrayLike, longitude_deg: ArrayLike, coefficients: GaussCoefficients,
-    *, max_degree: int | None = None,
+    radius_km: ArrayLike,
+    colatitude_deg: ArrayLike,
+    longitude_deg: ArrayLike,
+    coefficients: GaussCoefficients,
+    *,
+    max_degree: int | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    r"""The field :math:`-\nabla V` of one set of Gauss coefficients: (B_r, B_theta, B_phi), nT.
+    r"""The field :math:`-\nabla V` of one set of Gauss coefficients: (B_r, B_theta,
+    B_phi), nT.
 
     :math:`B_r = \sum (n+1)(a/r)^{n+2}\sum_m (g\cos m\phi + h\sin m\phi)P_n^m`,
-    :math:`B_\theta = -\sum (a/r)^{n+2}\sum_m (g\cos m\phi + h\sin m\phi)\,dP_n^m/d\theta`,
-    :math:`B_\phi = \sum (a/r)^{n+2}\sum_m m(g\sin m\phi - h\cos m\phi)P_n^m/\sin\theta`;
-    B_theta points south, B_phi east. Inputs broadcast together; geocentric, r in km.
+    :math:`B_\theta = -\sum (a/r)^{n+2}\sum_m (g\cos m\phi + h\sin
+    m\phi)\,dP_n^m/d\theta`, :math:`B_\phi = \sum (a/r)^{n+2}\sum_m m(g\sin m\phi -
+    h\cos m\phi)P_n^m/\sin\theta`; B_theta points south, B_phi east. Inputs broadcast
+    together; geocentric, r in km.
     """
-    if not isinstance(coefficients, GaussCoefficients) or coefficients.g.shape[0] != 1:
-        raise ValueError("coefficients must be one set of GaussCoefficients (from gauss_coefficients(date))")
-    r, colat, lon = np.broadcast_arrays(as_float_array(radius_km, "radius_km"), as_float_array(colatitude_deg, "colatitude_deg"),
-                                        as_float_array(longitude_deg, "longitude_deg"))
+    if (
+        not isinstance(coefficients, GaussCoefficients)
+        or coefficients.g.shape[0] != 1
+    ):
+        raise ValueError(
+            "coefficients must be one set of GaussCoefficients (from "
+            "gauss_coefficients(date))"
+        )
+    r, colat, lon = np.broadcast_arrays(
+        as_float_array(radius_km, "radius_km"),
+        as_float_array(colatitude_deg, "colatitude_deg"),
+        as_float_array(longitude_deg, "longitude_deg"),
+    )
     if np.any(r < MIN_RADIUS_KM):
-        raise ValueError(f"radius_km must be >= {MIN_RADIUS_KM} km, outside the Earth's core")
+        raise ValueError(
+            f"radius_km must be >= {MIN_RADIUS_KM} km, outside the Earth's core"
+        )
     sin_t = np.sin(np.radians(colat))
     if np.any(np.abs(sin_t) < 1e-12):
-        raise ValueError("colatitude_deg: B_phi is undefined on the rotation axis (a geographic pole)")
-    n_max = coefficients.max_degree if max_degree is None else as_count(max_degree, "max_degree", maximum=coefficients.max_degree)
+        raise ValueError(
+            "colatitude_deg: B_phi is undefined on the rotation axis (a geographic "
+            "pole)"
+        )
+    n_max = (
+        coefficients.max_degree
+        if max_degree is None
+        else as_count(max_degree, "max_degree", maximum=coefficients.max_degree)
+    )
     p, dp = schmidt_legendre(n_max, colat)
-    g, h = coefficients.g[0, : n_max + 1, : n_max + 1], coefficients.h[0, : n_max + 1, : n_max + 1]
+    g, h = (
+        coefficients.g[0, : n_max + 1, : n_max + 1],
+        coefficients.h[0, : n_max + 1, : n_max + 1],
+    )
     n = np.arange(n_max + 1)[:, None]
     m = np.arange(n_max + 1)[None, :]
     phi = np.radians(lon)[..., None, None]
@@ -212,15 +239,31 @@ class IgrfDipole:
 
 
 def dipole_from_coefficients(coefficients: GaussCoefficients) -> IgrfDipole:
-    """The centred dipole of the degree-1 Gauss coefficients: M = a^3 sqrt(g10^2 + g11^2 + h11^2)."""
-    if not isinstance(coefficients, GaussCoefficients) or coefficients.g.shape[0] != 1:
-        raise ValueError("coefficients must be one set of GaussCoefficients (from gauss_coefficients(date))")
-    g10, g11, h11 = coefficients.g[0, 1, 0], coefficients.g[0, 1, 1], coefficients.h[0, 1, 1]
+    """The centred dipole of the degree-1 Gauss coefficients: M = a^3 sqrt(g10^2 +
+    g11^2 + h11^2)."""
+    if (
+        not isinstance(coefficients, GaussCoefficients)
+        or coefficients.g.shape[0] != 1
+    ):
+        raise ValueError(
+            "coefficients must be one set of GaussCoefficients (from "
+            "gauss_coefficients(date))"
+        )
+    g10, g11, h11 = (
+        coefficients.g[0, 1, 0],
+        coefficients.g[0, 1, 1],
+        coefficients.h[0, 1, 1],
+    )
     a_m = IGRF_REFERENCE_RADIUS_KM * 1e3
     m = a_m**3 * 1e-9 * np.array([g11, h11, g10])
     moment = float(np.linalg.norm(m))
     pole = -m / moment
-    return IgrfDipole(m, moment, float(np.degrees(np.arccos(pole[2]))), float(np.degrees(np.arctan2(pole[1], pole[0]))))
+    return IgrfDipole(
+        m,
+        moment,
+        float(np.degrees(np.arccos(pole[2]))),
+        float(np.degrees(np.arctan2(pole[1], pole[0]))),
+    )
 
 
 def igrf_dipole(date: _dt.datetime) -> IgrfDipole:

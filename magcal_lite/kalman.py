@@ -149,7 +149,8 @@ def _solve(S: NDArray[np.float64], B: NDArray[np.float64]) -> NDArray[np.float64
 
 
 def _predict(x, P, F, Q, Bu=None, fx=None):
-    """x- = F x + B u (or ``fx``, the EKF's f(x)), P- = F P F^T + Q symmetrised; F (n, n) or (..., n, n)."""
+    """x- = F x + B u (or ``fx``, the EKF's f(x)), P- = F P F^T + Q symmetrised; F
+    (n, n) or (..., n, n)."""
     if fx is None:
         x = x @ F.T if F.ndim == 2 else (F @ x[..., None])[..., 0]
         if Bu is not None:
@@ -162,9 +163,10 @@ def _predict(x, P, F, Q, Bu=None, fx=None):
 def _update(x, P, z, H, R, hx=None):
     """One Joseph-form update of (..., n) states; rows of z with NaN are skipped.
 
-    ``hx`` is the predicted measurement (default H x; the EKF's h(x)). P may be one (n, n)
-    shared by a stack of states x (N, n) whose z has no gaps (the shared-covariance run).
-    Returns x, P, y, S, K, nis; y and nis are NaN and K zero on skipped rows.
+    ``hx`` is the predicted measurement (default H x; the EKF's h(x)). P may be one
+    (n, n) shared by a stack of states x (N, n) whose z has no gaps (the
+    shared-covariance run). Returns x, P, y, S, K, nis; y and nis are NaN and K zero
+    on skipped rows.
     """
     skip = np.isnan(z).any(axis=-1)
     gaps = bool(skip.any())
@@ -175,10 +177,13 @@ def _update(x, P, z, H, R, hx=None):
     shared = P.ndim == 2 and x.ndim == 2
     HP = H @ P
     S = HP @ _t(H) + R
-    # one solve gives S^-1 H P (the transposed gain, S and P symmetric) and S^-1 y (for the NIS)
+    # one solve gives S^-1 H P (the transposed gain, S and P symmetric)
+    # and S^-1 y (for the NIS)
     sol = _solve(S, np.concatenate([HP, y.T if shared else y[..., None]], axis=-1))
-    K = _t(sol[..., :n])                          # K = P H^T S^-1
-    nis_value = np.einsum("...i,...i->...", y, sol[:, n:].T if shared else sol[..., n])
+    K = _t(sol[..., :n])  # K = P H^T S^-1
+    nis_value = np.einsum(
+        "...i,...i->...", y, sol[:, n:].T if shared else sol[..., n]
+    )
     if gaps:
         K = np.where(skip[..., None, None], 0.0, K)
     x_new = x + (y @ K.T if shared else (K @ y[..., None])[..., 0])

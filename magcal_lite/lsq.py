@@ -101,11 +101,12 @@ def fit_line(x: ArrayLike, y: ArrayLike) -> LineFit:
 
     .. math::
 
-        b = \frac{n\sum x_j y_j - \sum x_j \sum y_j}{n \sum x_j^2 - (\sum x_j)^2}, \qquad
+        b = \frac{n\sum x_j y_j - \sum x_j \sum y_j}
+                 {n \sum x_j^2 - (\sum x_j)^2}, \qquad
         a = \bar y - b\,\bar x
 
-    (the thesis prints ``a = ybar + b xbar``; the sign is wrong). The sums are formed about the
-    means, which is algebraically the same and loses less to rounding.
+    (the thesis prints ``a = ybar + b xbar``; the sign is wrong). The sums are formed
+    about the means, which is algebraically the same and loses less to rounding.
 
     Parameters
     ----------
@@ -120,13 +121,19 @@ def fit_line(x: ArrayLike, y: ArrayLike) -> LineFit:
     x = as_float_array(x, "x")
     y = as_float_array(y, "y")
     if x.ndim != 1 or y.shape != x.shape:
-        raise ValueError(f"x and y must be 1-D of the same length; got shapes {x.shape} and {y.shape}")
+        raise ValueError(
+            f"x and y must be 1-D of the same length; got shapes {x.shape} and "
+            f"{y.shape}"
+        )
     if x.size < 2:
         raise ValueError(f"a line needs at least 2 points; got {x.size}")
     dx = x - x.mean()
     sxx = float(dx @ dx)
     if sxx <= 1e-14 * max(1.0, float(np.abs(x).max())) ** 2 * x.size:
-        raise ValueError("x must hold at least two distinct values: with one x the slope is undetermined")
+        raise ValueError(
+            "x must hold at least two distinct values: with one x the slope is "
+            "undetermined"
+        )
     slope = float(dx @ (y - y.mean())) / sxx
     return LineFit(intercept=float(y.mean() - slope * x.mean()), slope=slope)
 
@@ -173,14 +180,18 @@ class BiasEstimate:
 
 def estimate_bias(measured: ArrayLike, dcm: ArrayLike, reference: ArrayLike,
                   noise_std: float | None = None) -> BiasEstimate:
-    r"""The magnetometer bias by least squares with the attitude known, thesis eq. 5.4.
+    r"""The magnetometer bias by least squares with the attitude known, thesis eq.
+    5.4.
 
-    Model (5.2): :math:`\mathbf m_k = A_k\mathbf M_k + \mathbf b + \mathbf v_k`. Minimising
+    Model (5.2): :math:`\mathbf m_k = A_k\mathbf M_k + \mathbf b + \mathbf v_k`.
+    Minimising
     :math:`\sum_k |\mathbf m_k - A_k\mathbf M_k - \mathbf b|^2` (5.3) gives
 
-    .. math:: \hat{\mathbf b} = \frac1n\Big(\sum_k \mathbf m_k - \sum_k A_k \mathbf M_k\Big),
+    .. math:: \hat{\mathbf b}
+              = \frac1n\Big(\sum_k \mathbf m_k - \sum_k A_k \mathbf M_k\Big),
 
-    the sample mean of the residual, with covariance :math:`\sigma^2/n\,I` for white noise.
+    the sample mean of the residual, with covariance :math:`\sigma^2/n\,I` for white
+    noise.
 
     Parameters
     ----------
@@ -200,12 +211,21 @@ def estimate_bias(measured: ArrayLike, dcm: ArrayLike, reference: ArrayLike,
         raise ValueError(f"measured must have shape (..., n, 3); got {m.shape}")
     n = m.shape[-2]
     if M.shape != (n, 3):
-        raise ValueError(f"reference must have shape ({n}, 3) to match measured {m.shape}; got {M.shape}")
+        raise ValueError(
+            f"reference must have shape ({n}, 3) to match measured {m.shape}; got "
+            f"{M.shape}"
+        )
     if A.shape != (n, 3, 3):
-        raise ValueError(f"dcm must have shape ({n}, 3, 3) to match measured {m.shape}; got {A.shape}")
+        raise ValueError(
+            f"dcm must have shape ({n}, 3, 3) to match measured {m.shape}; got "
+            f"{A.shape}"
+        )
     orth = np.abs(A @ np.swapaxes(A, -1, -2) - np.eye(3)).max()
     if orth > 1e-6:
-        raise ValueError(f"dcm must hold rotation matrices (A A^T = I); the worst deviates by {orth:.2g}")
+        raise ValueError(
+            "dcm must hold rotation matrices (A A^T = I); the worst deviates by "
+            f"{orth:.2g}"
+        )
     if n < 1:
         raise ValueError("measured must hold at least one sample")
     predicted = np.einsum("kij,kj->ki", A, M)
@@ -318,35 +338,43 @@ def _measured_attitude_covariances(noise_std: float, attitude_jacobian: ArrayLik
 
 def crlb_bias_attitude_measured(noise_std: float, attitude_jacobian: ArrayLike,
                                 attitude_std_rad: ArrayLike) -> NDArray[np.float64]:
-    r"""Cramér-Rao bound on the bias when the attitude is *measured* with known noise, (..., 3, 3).
+    r"""Cramér-Rao bound on the bias when the attitude is *measured* with known
+    noise, (..., 3, 3).
 
-    Model: :math:`\mathbf m_k = A(\boldsymbol\alpha_k)\mathbf M_k + \mathbf b + \mathbf v_k` and
-    :math:`\tilde{\boldsymbol\alpha}_k = \boldsymbol\alpha_k + \boldsymbol\epsilon_k`, with
-    :math:`\mathbf v_k \sim \mathcal N(0, \sigma^2 I)`, :math:`\boldsymbol\epsilon_k \sim
-    \mathcal N(0, S_a)`, :math:`S_a = \operatorname{diag}(\sigma_a^2)`, all independent, and the
-    true angles :math:`\boldsymbol\alpha_k` unknown (3n nuisance parameters, no dynamics linking
+    Model: :math:`\mathbf m_k = A(\boldsymbol\alpha_k)\mathbf M_k + \mathbf b +
+    \mathbf v_k` and :math:`\tilde{\boldsymbol\alpha}_k = \boldsymbol\alpha_k +
+    \boldsymbol\epsilon_k`, with :math:`\mathbf v_k \sim \mathcal N(0, \sigma^2 I)`,
+    :math:`\boldsymbol\epsilon_k \sim \mathcal N(0, S_a)`, :math:`S_a =
+    \operatorname{diag}(\sigma_a^2)`, all independent, and the true angles
+    :math:`\boldsymbol\alpha_k` unknown (3n nuisance parameters, no dynamics linking
     them). Eliminating them from the Fisher information leaves
 
     .. math:: F = \sum_k \big(\sigma^2 I + J_k S_a J_k^\mathsf{T}\big)^{-1}, \qquad
               J_k = \partial (A\mathbf M_k)/\partial\boldsymbol\alpha ,
 
     which runs from the attitude-known :math:`nI/\sigma^2` (:math:`S_a = 0`) to the
-    attitude-unknown :math:`\sigma^{-2}\sum_k\hat{\mathbf B}_k\hat{\mathbf B}_k^\mathsf{T}` (as
-    :math:`S_a \to \infty`, the columns of :math:`J_k` spanning the plane across
-    :math:`\mathbf B_k`). A filter that also uses a model of the attitude's motion knows more
-    than this model and is not bound by it.
+    attitude-unknown :math:`\sigma^{-2}\sum_k\hat{\mathbf B}_k\hat{\mathbf
+    B}_k^\mathsf{T}` (as :math:`S_a \to \infty`, the columns of :math:`J_k` spanning
+    the plane across :math:`\mathbf B_k`). A filter that also uses a model of the
+    attitude's motion knows more than this model and is not bound by it.
 
     Parameters
     ----------
     noise_std : float
         Magnetometer noise sigma per axis, field unit.
     attitude_jacobian : array_like, shape (..., n, 3, 3)
-        :math:`J_k`, column j the derivative of the body-frame field by angle j (field unit/rad),
-        e.g. :func:`field_attitude_jacobian`; leading axes are separate runs.
+        :math:`J_k`, column j the derivative of the body-frame field by angle j
+        (field unit/rad), e.g. :func:`field_attitude_jacobian`; leading axes are
+        separate runs.
     attitude_std_rad : float or array_like, shape (3,)
-        Standard deviation of the measured angles' errors (rad), one or one per angle.
+        Standard deviation of the measured angles' errors (rad), one or one per
+        angle.
     """
-    F = np.linalg.inv(_measured_attitude_covariances(noise_std, attitude_jacobian, attitude_std_rad)).sum(axis=-3)
+    F = np.linalg.inv(
+        _measured_attitude_covariances(
+            noise_std, attitude_jacobian, attitude_std_rad
+        )
+    ).sum(axis=-3)
     return np.linalg.inv(F)
 
 

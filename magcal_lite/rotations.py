@@ -102,16 +102,23 @@ def _angles(roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike) -> tu
         raise ValueError(f"the angles must broadcast together; got {shapes}") from None
 
 
-def dcm(roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike, form: str = "printed") -> NDArray[np.float64]:
-    """The direction cosine matrix A from the orbit frame to the body frame (eq. 5.2).
+def dcm(
+    roll_rad: ArrayLike,
+    pitch_rad: ArrayLike,
+    yaw_rad: ArrayLike,
+    form: str = "printed",
+) -> NDArray[np.float64]:
+    """The direction cosine matrix A from the orbit frame to the body frame (eq.
+    5.2).
 
     Parameters
     ----------
     roll_rad, pitch_rad, yaw_rad : array_like
         Roll phi, pitch theta and yaw psi, rad; broadcast together.
     form : {"printed", "213", "321"}
-        Which matrix: see :data:`~magcal_lite.rotations.DCM_FORMS`. ``"printed"`` is the thesis's
-        [[c(th)c(ph), c(th)s(ph), -s(th)], [s(ps)s(th)c(ph) - c(ps)s(ph), ...], ...].
+        Which matrix: see :data:`~magcal_lite.rotations.DCM_FORMS`. ``"printed"`` is
+        the thesis's [[c(th)c(ph), c(th)s(ph), -s(th)], [s(ps)s(th)c(ph) -
+        c(ps)s(ph), ...], ...].
 
     Returns
     -------
@@ -134,16 +141,19 @@ def _dcm(angles: Sequence[Any], form: str, rotate: Callable[[int, Any], Any] | N
     return out
 
 
-def euler_321_dcm(roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike) -> NDArray[np.float64]:
-    r"""Direction cosine matrix of a 3-2-1 (yaw, pitch, roll) rotation, reference to body frame.
+def euler_321_dcm(
+    roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike
+) -> NDArray[np.float64]:
+    r"""Direction cosine matrix of a 3-2-1 (yaw, pitch, roll) rotation, reference to
+    body frame.
 
-    ``A = R1(roll) R2(pitch) R3(yaw)`` with the frame rotations
-    ``R1(a) = [[1, 0, 0], [0, c, s], [0, -s, c]]`` and likewise about y and z
-    (:func:`~magcal_lite.rotations.rotation`). A vector with components ``M`` in the reference
-    (orbit) frame has components ``A @ M`` in the body frame. This is the usual aerospace
-    sequence, ``dcm(..., form="321")``; the thesis prints the same matrix with the letters phi
-    and psi exchanged (``form="printed"``). Angles broadcast; the result has shape
-    ``broadcast_shape + (3, 3)``.
+    ``A = R1(roll) R2(pitch) R3(yaw)`` with the frame rotations ``R1(a) = [[1, 0, 0],
+    [0, c, s], [0, -s, c]]`` and likewise about y and z
+    (:func:`~magcal_lite.rotations.rotation`). A vector with components ``M`` in the
+    reference (orbit) frame has components ``A @ M`` in the body frame. This is the
+    usual aerospace sequence, ``dcm(..., form="321")``; the thesis prints the same
+    matrix with the letters phi and psi exchanged (``form="printed"``). Angles
+    broadcast; the result has shape ``broadcast_shape + (3, 3)``.
     """
     return dcm(roll_rad, pitch_rad, yaw_rad, form="321")
 

@@ -132,36 +132,49 @@ def twostep_weights(reference_norm: ArrayLike, noise_std: float) -> NDArray[np.f
     return 1.0 / (4 * s**2 * H**2 + 6 * s**4)
 
 
-def centred_bias(measured: ArrayLike, reference_norm: ArrayLike, noise_std: float, *,
-                 correct: bool = True, weighted: bool = False) -> NDArray[np.float64]:
-    r"""The centred linear estimate of the bias from :math:`|\mathbf m_k - \mathbf b| \approx H_k`.
+def centred_bias(
+    measured: ArrayLike,
+    reference_norm: ArrayLike,
+    noise_std: float,
+    *,
+    correct: bool = True,
+    weighted: bool = False,
+) -> NDArray[np.float64]:
+    r"""The centred linear estimate of the bias from :math:`|\mathbf m_k - \mathbf b|
+    \approx H_k`.
 
-    With :math:`z_k = |\mathbf m_k|^2 - H_k^2 = 2\mathbf m_k\cdot\mathbf b - |\mathbf b|^2 + \nu_k`,
-    subtracting the (weighted) means removes :math:`|\mathbf b|^2` and leaves the linear model
-    :math:`\tilde z_k = 2\tilde{\mathbf m}_k\cdot\mathbf b + \tilde\nu_k`. Plain least squares on it
-    (``correct=False``) is biased because the regressor :math:`\tilde{\mathbf m}_k` carries the
-    noise that :math:`\nu_k = 2\mathbf B_k\cdot\mathbf v_k + |\mathbf v_k|^2` is made of. The
-    corrected estimate subtracts the expected products (``correct=True``): with weights
-    :math:`w_k`, :math:`W = \sum_k w_k`, centred means :math:`\bar{\mathbf m} = \sum_k w_k\mathbf
-    m_k/W` and :math:`c_k = w_k(1 - w_k/W)`,
+    With :math:`z_k = |\mathbf m_k|^2 - H_k^2 = 2\mathbf m_k\cdot\mathbf b - |\mathbf
+    b|^2 + \nu_k`, subtracting the (weighted) means removes :math:`|\mathbf b|^2` and
+    leaves the linear model :math:`\tilde z_k = 2\tilde{\mathbf m}_k\cdot\mathbf b +
+    \tilde\nu_k`. Plain least squares on it (``correct=False``) is biased because the
+    regressor :math:`\tilde{\mathbf m}_k` carries the noise that :math:`\nu_k =
+    2\mathbf B_k\cdot\mathbf v_k + |\mathbf v_k|^2` is made of. The corrected
+    estimate subtracts the expected products (``correct=True``): with weights
+    :math:`w_k`, :math:`W = \sum_k w_k`, centred means :math:`\bar{\mathbf m} =
+    \sum_k w_k\mathbf m_k/W` and :math:`c_k = w_k(1 - w_k/W)`,
 
     .. math::
 
-        \hat{\mathbf b} = \Big[\sum_k w_k\tilde{\mathbf m}_k\tilde{\mathbf m}_k^\mathsf{T} - \sigma^2\sum_k c_k\, I\Big]^{-1}
-        \Big[\tfrac12\sum_k w_k\tilde{\mathbf m}_k\tilde z_k - \sigma^2\sum_k c_k\mathbf m_k\Big].
+        \hat{\mathbf b} = \Big[\sum_k w_k\tilde{\mathbf m}_k
+                                \tilde{\mathbf m}_k^\mathsf{T}
+                               - \sigma^2\sum_k c_k\, I\Big]^{-1}
+        \Big[\tfrac12\sum_k w_k\tilde{\mathbf m}_k\tilde z_k
+             - \sigma^2\sum_k c_k\mathbf m_k\Big].
 
-    Unweighted (``weighted=False``), :math:`w_k = 1` and :math:`\sum_k c_k = n - 1`. With
-    ``weighted=True`` the weights are TWOSTEP's (:func:`twostep_weights`): Alonso & Shuster centre
-    and fit with :math:`1/\sigma_k^2`; the correction for the weighted case is this course's.
+    Unweighted (``weighted=False``), :math:`w_k = 1` and :math:`\sum_k c_k = n - 1`.
+    With ``weighted=True`` the weights are TWOSTEP's (:func:`twostep_weights`):
+    Alonso & Shuster centre and fit with :math:`1/\sigma_k^2`; the correction for the
+    weighted case is this course's.
 
-    ``measured`` may carry leading trial axes, shape (..., n, 3); the result is (..., 3). Raises
-    ValueError, naming the direction, when the readings vary too little across some direction:
-    with ``correct=True``, when the corrected matrix's smallest eigenvalue is below four times the
-    noise's own scatter there, :math:`4\sigma^2\sqrt{2\sum_k w_k c_k}`.
+    ``measured`` may carry leading trial axes, shape (..., n, 3); the result is (...,
+    3). Raises ValueError, naming the direction, when the readings vary too little
+    across some direction: with ``correct=True``, when the corrected matrix's
+    smallest eigenvalue is below four times the noise's own scatter there,
+    :math:`4\sigma^2\sqrt{2\sum_k w_k c_k}`.
     """
     m, H, s = _scalar_inputs(measured, reference_norm, noise_std, 4)
     w = twostep_weights(H, s) if weighted else np.ones_like(H)
-    w = w / w.mean()                                      # the estimate does not depend on their scale
+    w = w / w.mean()  # the estimate does not depend on their scale
     c = w * (1 - w / w.sum())
     z = np.sum(m * m, axis=-1) - H**2
     mbar = np.einsum("k,...ki->...i", w, m)[..., None, :] / w.sum()
@@ -173,17 +186,21 @@ def centred_bias(measured: ArrayLike, reference_norm: ArrayLike, noise_std: floa
         G = G - s**2 * c.sum() * np.eye(3)
         rhs = rhs - s**2 * np.einsum("k,...ki->...i", c, m)
     lam, V = np.linalg.eigh(G)
-    # Along a direction in which the field does not vary, the corrected eigenvalue is zero up to
-    # the chi-square scatter of the noise, sd sigma^2 sqrt(2 sum w c): refuse what the noise cannot resolve.
+    # Along a direction in which the field does not vary, the corrected eigenvalue is
+    # zero up to the chi-square scatter of the noise, sd sigma^2 sqrt(2 sum w c):
+    # refuse what the noise cannot resolve.
     floor = 4 * s**2 * np.sqrt(2 * np.sum(w * c)) if correct else 0.0
     bad = lam[..., 0] <= np.maximum(1e-12 * np.abs(lam[..., -1]), floor)
     if np.any(bad):
         first = np.argwhere(np.atleast_1d(bad))[0]
         direction = V.reshape(-1, 3, 3)[first[0] if bad.ndim else 0][:, 0]
+        direction = direction * np.sign(direction[np.argmax(np.abs(direction))])
         raise ValueError(
             "the readings vary too little across the direction "
-            f"{np.round(direction * np.sign(direction[np.argmax(np.abs(direction))]), 3) + 0.0} (coplanar or collinear "
-            "data; with correct=True, less than the noise): the bias along it is unobservable without attitude")
+            f"{np.round(direction, 3) + 0.0} (coplanar or collinear "
+            "data; with correct=True, less than the noise): the bias along it is "
+            "unobservable without attitude"
+        )
     return np.linalg.solve(G, rhs[..., None])[..., 0]
 
 

@@ -295,12 +295,14 @@ class NadirRun:
 
 def nadir_run(n_steps: int = C.STEPS_PER_TRIAL, *, angle_std_rad: float = 0.02,
               rng: np.random.Generator | None = None) -> NadirRun:
-    """The quarter orbit of the thesis's bias runs with a nadir-pointing body that wanders slightly.
+    """The quarter orbit of the thesis's bias runs with a nadir-pointing body that
+    wanders slightly.
 
-    ``n_steps`` steps of 2.5 s from u = 1 deg, the dipole field of eq. 2.1, and roll, pitch and
-    yaw drawn white with standard deviation ``angle_std_rad`` (a stand-in for the attitude that
-    eq. 5.1 produces). ``rng`` defaults to a generator seeded with :data:`NADIR_SEED`, so that
-    every page that asks for the run gets the same one.
+    ``n_steps`` steps of 2.5 s from u = 1 deg, the dipole field of eq. 2.1, and roll,
+    pitch and yaw drawn white with standard deviation ``angle_std_rad`` (a stand-in
+    for the attitude that eq. 5.1 produces). ``rng`` defaults to a generator seeded
+    with :data:`NADIR_SEED`, so that every page that asks for the run gets the same
+    one.
     """
     n = as_count(n_steps, "n_steps")
     rng = np.random.default_rng(NADIR_SEED) if rng is None else check_rng(rng)

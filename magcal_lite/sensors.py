@@ -117,14 +117,19 @@ class SensorModel:
 
     @property
     def matrix(self) -> NDArray[np.float64]:
-        """The combined linear error T = S N A, shape (3, 3): soft iron bends the field, each
-        sensing axis projects it, each element applies its own gain."""
+        """The combined linear error T = S N A, shape (3, 3): soft iron bends the
+        field, each sensing axis projects it, each element applies its own gain."""
         n = nonorthogonality_matrix(*self.misalignment_rad)
         return np.diag(self.scale) @ n @ self.soft_iron
 
 
 @rng_keyword(2)
-def measure(field_true: ArrayLike, model: SensorModel, *, rng: np.random.Generator | None = None) -> NDArray[np.float64]:
+def measure(
+    field_true: ArrayLike,
+    model: SensorModel,
+    *,
+    rng: np.random.Generator | None = None,
+) -> NDArray[np.float64]:
     """What the magnetometer reads for a true field: m = T B + b + v.
 
     Parameters
@@ -147,13 +152,16 @@ def measure(field_true: ArrayLike, model: SensorModel, *, rng: np.random.Generat
     out = b @ model.matrix.T + model.bias
     if model.noise_std > 0:
         if not isinstance(rng, np.random.Generator):
-            raise TypeError("rng must be a numpy.random.Generator when model.noise_std > 0")
+            raise TypeError(
+                "rng must be a numpy.random.Generator when model.noise_std > 0"
+            )
         out = out + rng.normal(0.0, model.noise_std, size=out.shape)
     return out
 
 
 def correct(measured: ArrayLike, model: SensorModel) -> NDArray[np.float64]:
-    """Invert the error model: B = T^-1 (m - b). Exact when the measurement has no noise.
+    """Invert the error model: B = T^-1 (m - b). Exact when the measurement has no
+    noise.
 
     Parameters
     ----------
@@ -170,7 +178,9 @@ def correct(measured: ArrayLike, model: SensorModel) -> NDArray[np.float64]:
     m = as_vectors(measured, "measured")
     if not isinstance(model, SensorModel):
         raise TypeError(f"model must be a SensorModel; got {type(model).__name__}")
-    return np.linalg.solve(model.matrix, (m - model.bias).reshape(-1, 3).T).T.reshape(m.shape)
+    return np.linalg.solve(
+        model.matrix, (m - model.bias).reshape(-1, 3).T
+    ).T.reshape(m.shape)
 
 
 @rng_keyword(1)

@@ -114,13 +114,17 @@ def _matches(draws: NDArray[np.float64], printed: NDArray[np.float64], half_ulp:
     return np.abs(params - printed) <= half_ulp * (1 + 1e-9)
 
 
-def locate_rows(printed_rows: list[dict], n_draws: int = 50_000, *, seed: int = 5489) -> list[RowMatch]:
-    """Search the first ``n_draws`` draws of the stream for every row of the printed table.
+def locate_rows(
+    printed_rows: list[dict], n_draws: int = 50_000, *, seed: int = 5489
+) -> list[RowMatch]:
+    """Search the first ``n_draws`` draws of the stream for every row of the printed
+    table.
 
-    A row matches at draw k when each of its four printed values is draw k + j mapped by the
-    thesis's maps and rounded as printed (biases to 1e-8 G, i.e. four decimals in units of
-    1e-4 G; scale factors to four decimals). A bias printed ten times too large (the mantissa
-    of a value below 1e-4 G copied into the 1e-4 column) also counts, and is reported in
+    A row matches at draw k when each of its four printed values is draw k + j mapped
+    by the thesis's maps and rounded as printed (biases to 1e-8 G, i.e. four decimals
+    in units of 1e-4 G; scale factors to four decimals). A bias printed ten times too
+    large (the mantissa of a value below 1e-4 G copied into the 1e-4 column) also
+    counts, and is reported in
     :attr:`RowMatch.misprinted`.
 
     Parameters
@@ -142,15 +146,25 @@ def locate_rows(printed_rows: list[dict], n_draws: int = 50_000, *, seed: int = 
         try:
             printed = np.array([float(row[key]) for key in PARAMETER_KEYS])
         except (KeyError, TypeError, ValueError):
-            raise ValueError(f"printed_rows[{k}] must hold numbers {', '.join(PARAMETER_KEYS)}") from None
+            raise ValueError(
+                f"printed_rows[{k}] must hold numbers {', '.join(PARAMETER_KEYS)}"
+            ) from None
         plain = _matches(windows, printed, half)
-        tenth = _matches(windows, printed * np.array([0.1, 0.1, 1, 1]), half * np.array([0.1, 0.1, 1, 1]))
+        tenth = _matches(
+            windows,
+            printed * np.array([0.1, 0.1, 1, 1]),
+            half * np.array([0.1, 0.1, 1, 1]),
+        )
         ok = np.all(plain | tenth, axis=1)
         positions = tuple(int(p) for p in np.flatnonzero(ok))
         misprinted: tuple[str, ...] = ()
         if positions:
             first = positions[0]
-            misprinted = tuple(key for j, key in enumerate(PARAMETER_KEYS[:2]) if not plain[first, j])
+            misprinted = tuple(
+                key
+                for j, key in enumerate(PARAMETER_KEYS[:2])
+                if not plain[first, j]
+            )
         out.append(RowMatch(k + 1, positions, misprinted))
     return out
 
