@@ -120,9 +120,9 @@ def dipole_field(
 
     Returns
     -------
-    numpy.ndarray, shape ``np.broadcast_shapes(np.shape(u_deg), np.shape(t_s)) +
-    (3,)``
-        Components in the orbit frame (x along track, y orbit normal, z radial up).
+    numpy.ndarray
+        Components in the orbit frame (x along track, y orbit normal, z radial up),
+        shape ``np.broadcast_shapes(np.shape(u_deg), np.shape(t_s)) + (3,)``.
     """
     u = np.radians(as_float_array(u_deg, "u_deg"))
     check_choice(unit, "unit", C.TESLA_PER_UNIT)

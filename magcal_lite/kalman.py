@@ -308,7 +308,8 @@ class KalmanFilter(FilterObject):
 
     Examples
     --------
-    >>> kf = KalmanFilter(F=[[1.0]], H=[[1.0]], Q=[[0.0]], R=[[1.0]], x0=[0.0], P0=[[1.0]])
+    >>> kf = KalmanFilter(F=[[1.0]], H=[[1.0]], Q=[[0.0]], R=[[1.0]],
+    ...                   x0=[0.0], P0=[[1.0]])
     >>> kf.predict(); kf.update([2.0])
     True
     >>> float(kf.x[0]), float(kf.P[0, 0])

@@ -9,7 +9,8 @@ Wm_0 = lambda / c^2, Wc_0 = Wm_0 + 1 - alpha^2 + beta, and 1 / (2 c^2) on the ot
 
     predict:  Y_j = f(X_j),  x- = sum Wm_j Y_j,  P- = sum Wc_j (Y_j - x-)(Y_j - x-)^T + Q
     update:   X-_j = sigma points of (x-, P-),  Z_j = h(X-_j),  z_hat = sum Wm_j Z_j,
-              S = sum Wc_j (Z_j - z_hat)(.)^T + R,  Pxz = sum Wc_j (X-_j - x-)(Z_j - z_hat)^T,
+              S = sum Wc_j (Z_j - z_hat)(.)^T + R,
+              Pxz = sum Wc_j (X-_j - x-)(Z_j - z_hat)^T,
               K = Pxz S^-1,  x = x- + K (z - z_hat),  P = P- - K S K^T
 
 The sigma points are **drawn again after the prediction**, from (x-, P-), so that the
@@ -353,7 +354,8 @@ class UnscentedKalmanFilter(UnscentedFilterBase):
 
     Examples
     --------
-    >>> kf = UnscentedKalmanFilter(lambda x: x, lambda x: x, [[0.0]], [[1.0]], [0.0], [[1.0]])
+    >>> kf = UnscentedKalmanFilter(lambda x: x, lambda x: x, [[0.0]], [[1.0]],
+    ...                            [0.0], [[1.0]])
     >>> kf.predict(); kf.update([2.0])
     True
     >>> round(float(kf.x[0]), 12), round(float(kf.P[0, 0]), 12)
