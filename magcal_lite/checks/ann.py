@@ -144,7 +144,8 @@ def check_nonlinear_distortion(fn: Callable[..., Any]) -> str:
             f"affine leaves {affine:.2f} deg but even a cubic correction leaves {poly:.2f} deg: the distortion "
             "loses information (it folds the circle or is too rough) and no smooth network can undo it. Keep it one-to-one and smooth."
         )
-    return f"nonlinear_distortion: correct (affine fit leaves {affine:.2f} deg RMS, a cubic fit {poly:.3f} deg)."
+    return (f"nonlinear_distortion: correct (affine fit leaves {affine:.2f} deg RMS,\n"
+            f"a cubic fit {poly:.3f} deg).")
 
 
 def _layer(phi_in: np.ndarray, w: np.ndarray, b: np.ndarray, alpha: float, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

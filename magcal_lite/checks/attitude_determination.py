@@ -80,7 +80,8 @@ def check_optimal_quaternion(fn: Callable[..., Any]) -> str:
             raise ExerciseCheckError(f"for {label} that is not the optimal quaternion.{hint}",
                                      "Build K from B = sum w_i b_i r_i^T, sigma = tr B, z = sum w_i b_i x r_i, and take"
                                      " the eigenvector of its largest eigenvalue.")
-    return "optimal_quaternion: correct on noise-free, noisy and weighted problems, scalar last with q4 >= 0."
+    return ("optimal_quaternion: correct on noise-free, noisy and weighted problems,\n"
+            "scalar last with q4 >= 0.")
 
 
 def _davenport(b: np.ndarray, r: np.ndarray, w: np.ndarray, *, sign_of_sigma: float = -1.0) -> np.ndarray:

@@ -128,8 +128,8 @@ def check_ekf2_spread(fn: Callable[..., Any]) -> str:
         raise ExerciseCheckError(
             "another random generator gave the very same spread: simulate the trials with the rng passed in"
             " (comparison.simulate_estimation(setup, n_trials, rng)), not with numbers of your own.")
-    return (f"ekf2_spread: correct ({got['deg'][0]:.4f} G along x in degrees, {got['rad'][0]:.4f} G in radians, against"
-            f" a bound of {bound[0]:.4f} G).")
+    return (f"ekf2_spread: correct ({got['deg'][0]:.4f} G along x in degrees,\n"
+            f"{got['rad'][0]:.4f} G in radians, against a bound of {bound[0]:.4f} G).")
 
 
 def _psi_row(x: Any, dt: float, *, one: float = 1.0, factor: float | None = None,

@@ -53,7 +53,8 @@ def check_line_by_normal_equations(fn: Callable[..., Any]) -> str:
         if not np.isclose(got[0], want.intercept, rtol=1e-9, atol=1e-12):
             raise ExerciseCheckError(f"the slope is right but the intercept is wrong for data set {k + 1}.",
                                      "With b known, eq. 4.4a gives a from the means of x and y.")
-    return "line_by_normal_equations: correct on three data sets, including the four points of Fig. 4.1."
+    return ("line_by_normal_equations: correct on three data sets,\n"
+            "including the four points of Fig. 4.1.")
 
 
 def _geometry(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -127,7 +128,8 @@ def check_weakest_bias_direction(fn: Callable[..., Any]) -> str:
                 " normalise each B_k first.") if abs(abs(got @ unnormalised) - 1.0) < 1e-3 else ""
         raise ExerciseCheckError(f"for a field of varying magnitude that is not the weakest direction.{hint}",
                                  "Only the field's directions carry information without attitude.")
-    return "weakest_bias_direction: correct on a planar sweep, a tilted body and a cone of varying magnitude."
+    return ("weakest_bias_direction: correct on a planar sweep, a tilted body\n"
+            "and a cone of varying magnitude.")
 
 
 def _slope_without_n(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
