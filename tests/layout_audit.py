@@ -12,8 +12,8 @@ chunk ``magcal:tick_label_pt`` where the figure carries one; otherwise matplotli
 tick label size (``xtick.labelsize`` at ``font.size``, 10 pt) is assumed and the finding says
 so: figures drawn with smaller ticks (``fontsize=8``) are then smaller than reported.
 
-The rules are measured by ``python tools/layout_audit.py`` and are not yet enforced by the
-browser test: ``tests/test_browser.py`` enforces those listed in its ``ENFORCED_LAYOUT_RULES``.
+The rules are measured by ``python tools/layout_audit.py``; ``tests/test_browser.py`` fails on
+those listed in its ``ENFORCED_LAYOUT_RULES`` (all four).
 """
 
 from __future__ import annotations

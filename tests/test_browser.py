@@ -44,11 +44,13 @@ BOOK_MISSING = bb.BOOK_MISSING
 CHROMIUM_MISSING = bb.CHROMIUM_MISSING
 RAW_TEX_DELIMITERS = ("\\(", "\\[", "$$")
 
-# The layout rules of tests/layout_audit.py that fail the test; "scrolling-code" is measured but
-# not enforced yet (the book's code cells still carry lines of over 85 characters). The figure
-# rule reads the tick size from the PNG where a figure records it, and otherwise assumes
-# matplotlib's default (10 pt): it catches figures shown far smaller than drawn.
-ENFORCED_LAYOUT_RULES: set[str] = {"wide-math", "page-scrolls-sideways", "small-figure-text"}
+# The layout rules of tests/layout_audit.py that fail the test: all four. "scrolling-code" holds
+# because shown code is wrapped to the column (85 characters of code font at 1366 px, 82 in an
+# exercise's or a solution's box: tools/wrap_code_cells.py) and printed output is kept as short.
+# The figure rule reads the tick size from the PNG where a figure records it, and otherwise
+# assumes matplotlib's default (10 pt): it catches figures shown far smaller than drawn.
+ENFORCED_LAYOUT_RULES: set[str] = {
+    "wide-math", "scrolling-code", "page-scrolls-sideways", "small-figure-text"}
 
 # Tab presses from an exercise's title to its solution's toggle button, at most: one per link in
 # the exercise's text, then the button (the book needs 4 at most; formulas were 284 stops).
@@ -493,6 +495,21 @@ def test_solution_dropdown_opens(browser: Browser | None, base_url: str | None) 
         button.click()
         expect(content).to_be_visible()
         expect(button).to_have_attribute("aria-expanded", "true")
+
+
+def test_the_code_column_holds_85_characters(browser: Browser | None, base_url: str | None) -> None:
+    """The scrolling-code measure on a page's first code cell: a line of 85 characters fits the
+    column at 1366 px and one of 95 scrolls, so the rule can fail and the house rule's 85 is the
+    column's real width."""
+    with _SyncOpen(browser, base_url and bb.page_url(base_url, NAV_PAGE), viewport=bb.DESKTOP) as opened:
+
+        def scrolls_with(n: int) -> bool:
+            opened.page.evaluate(
+                "(n) => { document.querySelector('main div.cell_input pre').textContent = 'x'.repeat(n); }", n)
+            return any('"xxx' in f["where"] for f in opened.page.evaluate(layout_audit.SCROLLING_CODE))
+
+        assert not scrolls_with(85), f"{NAV_PAGE}: a code line of 85 characters scrolls at 1366 px"
+        assert scrolls_with(95), f"{NAV_PAGE}: a code line of 95 characters is not found to scroll"
 
 
 NAV_PAGE = "book/kalman.html"
