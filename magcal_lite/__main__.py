@@ -63,7 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     cmp = sub.add_parser("compare", help="rerun Tables 5.1-5.3 and print them beside the thesis's numbers")
     cmp.add_argument("--trials", type=_trials, default=10, help="trials per table (default 10, the thesis's; at least 2)")
     cmp.add_argument("--seed", type=_seed, default=0, help="seed of the random numbers (default 0)")
-    cmp.add_argument("--table", choices=list(TABLES) + ["all"], default="all", help="which table (default all)")
+    cmp.add_argument("--table", choices=list(TABLES) + ["all"], action="append",
+                     help="which table (default all); give it again for more than one, as --table 5.2 --table 5.3, "
+                          "which runs both in one process")
     cmp.add_argument("--json", type=pathlib.Path, metavar="PATH", help="write the results as JSON here (its folder must exist)")
     cmp.add_argument("--out", type=pathlib.Path, metavar="DIR", help="write the figures (PNG) into this folder")
     cmp.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -129,11 +131,12 @@ def check_memory(parser: argparse.ArgumentParser, args: argparse.Namespace, avai
     """Refuse a run whose estimated memory (:func:`magcal_lite.cli.memory_estimate`) exceeds ``available``."""
     from magcal_lite import cli
 
-    need = cli.memory_estimate(args.trials, args.table)
+    tables = args.table or ["all"]
+    need = cli.memory_estimate(args.trials, tables)
     if available is None or need <= available:
         return
-    base = cli.memory_estimate(0, args.table)
-    per_trial = cli.memory_estimate(1, args.table) - base
+    base = cli.memory_estimate(0, tables)
+    per_trial = cli.memory_estimate(1, tables) - base
     parser.error(f"--trials {args.trials} needs about {_bytes(need)} of memory ({_bytes(per_trial)} per trial), more "
                  f"than the {_bytes(available)} available: at most about {max((available - base) // per_trial, 0)} "
                  "trials fit")
@@ -189,6 +192,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.table = ["all"] if args.table is None else args.table
     check_outputs(parser, args)
     check_memory(parser, args, _available_memory_bytes())
     from magcal_lite import cli

@@ -8,7 +8,7 @@ are importable from ``magcal_lite.comparison`` as well.
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -123,42 +123,58 @@ class ComparisonRun:
     json: dict
 
 
-def compare(trials: int, seed: int, table: str = "all", *, progress: Progress | None = None,
-            chunk: int = 100) -> ComparisonRun:
+def compare(trials: int, seed: int, table: str | Sequence[str] = "all", *,
+            progress: Progress | None = None, chunk: int = 100) -> ComparisonRun:
     """Run the tables the command line asks for, from one seed.
 
-    Each table draws from its own generator, ``numpy.random.default_rng([seed, k])`` with k = 1
-    (5.1), 2 (5.1 random), 3 (5.2 and 5.3: the same generator state for both, so that their
-    trials share the state noise and the magnetometer's standard normals; Table 5.3 then reuses
-    Table 5.2's EKF2, whose rate measurements are the same).
+    ``table`` is ``"5.1"``, ``"5.2"``, ``"5.3"``, ``"all"`` or a sequence of them (such as
+    ``("5.2", "5.3")``). Each table draws from its own generator,
+    ``numpy.random.default_rng([seed, k])`` with k = 1 (5.1), 2 (5.1 random), 3 (5.2 and 5.3:
+    the same generator state for both, so that their trials share the state noise and the
+    magnetometer's standard normals; Table 5.3 then reuses Table 5.2's EKF2, whose rate
+    measurements are the same). A table's numbers do not depend on which others ran with it.
     """
     n = as_count(trials, "trials", minimum=2)
-    check_choice(table, "table", TABLES + ("all",))
+    wanted = _tables(table)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
-    run = (lambda t: table in (t, "all"))
     t51 = t51r = t52 = t53 = None
-    if run("5.1"):
-        t51 = run_ann_table(ann_calibration.table_5_1_parameters(), np.random.default_rng([seed, 1]), progress=progress)
+    if "5.1" in wanted:
+        rng = np.random.default_rng([seed, 1])
+        t51 = run_ann_table(ann_calibration.table_5_1_parameters(), rng, progress=progress)
         rng = np.random.default_rng([seed, 2])
         t51r = run_ann_table(ann_calibration.draw_parameters(n, rng), rng, progress=progress)
-    if run("5.2"):
-        t52 = run_estimation_table(EstimationSetup.table("5.2"), n, np.random.default_rng([seed, 3]), chunk=chunk, progress=progress)
-    if run("5.3"):
-        t53 = run_estimation_table(EstimationSetup.table("5.3"), n, np.random.default_rng([seed, 3]), chunk=chunk,
+    if "5.2" in wanted:
+        rng = np.random.default_rng([seed, 3])
+        t52 = run_estimation_table(EstimationSetup.table("5.2"), n, rng, chunk=chunk,
+                                   progress=progress)
+    if "5.3" in wanted:
+        rng = np.random.default_rng([seed, 3])
+        t53 = run_estimation_table(EstimationSetup.table("5.3"), n, rng, chunk=chunk,
                                    progress=progress, reuse=t52)
-    return ComparisonRun(t51, t51r, t52, t53, to_json(seed, n, table_5_1=t51, table_5_1_random=t51r,
-                                                        table_5_2=t52, table_5_3=t53))
+    result = to_json(seed, n, table_5_1=t51, table_5_1_random=t51r, table_5_2=t52,
+                     table_5_3=t53)
+    return ComparisonRun(t51, t51r, t52, t53, result)
 
 
-def total_work(trials: int, table: str) -> int:
+def _tables(table: str | Sequence[str]) -> frozenset[str]:
+    """The tables that ``table`` names ("all", one table, or a sequence of them)."""
+    names = (table,) if isinstance(table, str) else tuple(table)
+    if not names:
+        raise ValueError("table must name at least one table")
+    for name in names:
+        check_choice(name, "table", TABLES + ("all",))
+    return frozenset(TABLES if "all" in names else names)
+
+
+def total_work(trials: int, table: str | Sequence[str]) -> int:
     """How many progress units :func:`compare` reports for ``trials`` and ``table``."""
     n = as_count(trials, "trials", minimum=2)
-    check_choice(table, "table", TABLES + ("all",))
+    wanted = _tables(table)
     work = 0
-    if table in ("5.1", "all"):
+    if "5.1" in wanted:
         work += C.TRIALS_PER_TABLE + n
-    work += n * sum(table in (t, "all") for t in ("5.2", "5.3"))
+    work += n * len(wanted & {"5.2", "5.3"})
     return work
 
 
@@ -170,7 +186,7 @@ _BYTES_PER_TRIAL = {"estimation": 270_000, "ann": 35_000}
 _BASE_BYTES = 120_000_000
 
 
-def memory_estimate(trials: int, table: str = "all") -> int:
+def memory_estimate(trials: int, table: str | Sequence[str] = "all") -> int:
     """The memory :func:`compare` needs at its peak for ``trials`` trials of ``table``, bytes (about).
 
     Linear in the trials: the simulation of Tables 5.2-5.3 draws every trial at once, about
@@ -178,8 +194,7 @@ def memory_estimate(trials: int, table: str = "all") -> int:
     blocked; the command line refuses a run that does not fit before it starts.
     """
     n = as_count(trials, "trials", minimum=0)
-    check_choice(table, "table", TABLES + ("all",))
-    kind = "ann" if table == "5.1" else "estimation"
+    kind = "ann" if _tables(table) == {"5.1"} else "estimation"
     return _BASE_BYTES + _BYTES_PER_TRIAL[kind] * n
 
 

@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 from magcal_lite import ann_calibration, attitude, ekf, lsq, realtime_calibration
 from magcal_lite import constants as C
@@ -154,6 +153,8 @@ def paired_difference(a: ArrayLike, b: ArrayLike, true_bias_G: ArrayLike) -> Pai
     diff = ea - eb
     with np.errstate(divide="ignore", invalid="ignore"):
         z = np.where(se > 0, d.mean(axis=0) / np.where(se > 0, se, 1.0), 0.0)
+    from scipy import stats                      # here: the command line does not need it
+
     p = np.where(se > 0, 2 * stats.t.sf(np.abs(z), n - 1), 1.0)
     return PairedDifference(d.mean(axis=0), se, z, p, diff.mean(axis=0), diff.std(axis=0, ddof=1) / np.sqrt(n))
 

@@ -42,6 +42,7 @@ __all__ = [
     "EstimationData",
     "simulate_estimation",
     "body_field",
+    "rotate_field",
     "ls_bias",
     "method_attitudes",
     "crlb_sd",
@@ -244,8 +245,7 @@ def simulate_estimation(setup: EstimationSetup, n_trials: int, rng: np.random.Ge
         truth = as_float_array(true_field_G, "true_field_G")
         if truth.shape != reference.shape:
             raise ValueError(f"true_field_G must have shape {reference.shape} (orbit frame, G); got {truth.shape}")
-    A = attitude.dcm(traj.states[..., 0], traj.states[..., 1], traj.states[..., 2], setup.params.dcm_form)
-    body = np.einsum("nkij,kj->nki", A, truth)
+    body = rotate_field(traj.states[..., :3], truth, setup.params.dcm_form)    # A(x_k) M_k
     mag = body + np.array(setup.true_bias_G) + setup.magnetometer_std_G * rng.standard_normal(body.shape)
     return EstimationData(setup, traj.t_s, traj.states, measured, reference, truth, mag)
 
@@ -275,8 +275,30 @@ def body_field(data: EstimationData, angles_rad: ArrayLike, name: str,
     d = _check_data(data)
     ang = _trial_angles(angles_rad, name, d)
     M = d.reference_field_G if reference_field_G is None else reference_field_G
-    A = attitude.dcm(ang[:, 1:, 0], ang[:, 1:, 1], ang[:, 1:, 2], d.setup.params.dcm_form)
-    return np.einsum("nkij,kj->nki", A, M[1:])
+    return rotate_field(ang[:, 1:], M[1:], d.setup.params.dcm_form)
+
+
+#: The components an elementary frame rotation R_axis mixes: (i, j) with, for the angle a,
+#: R v = v but v_i' = cos a v_i + sin a v_j and v_j' = cos a v_j - sin a v_i
+#: (``rotations.rotation``: R3 = [[c, s, 0], [-s, c, 0], [0, 0, 1]]).
+_MIXED = {1: (1, 2), 2: (2, 0), 3: (0, 1)}
+
+
+def rotate_field(angles_rad: NDArray[np.float64], M: NDArray[np.float64], form: str) -> NDArray[np.float64]:
+    """A(angles) M, (..., K, 3), for roll, pitch, yaw ``angles_rad`` (..., K, 3), rad, and M (K, 3).
+
+    The same as ``einsum("...kij,kj->...ki", attitude.dcm(roll, pitch, yaw, form), M)`` to
+    rounding, without building the matrices: the rotations of ``DCM_FORMS[form]`` turn M one
+    after another, last first, two components each (a tenth of the time for the harness's
+    trials).
+    """
+    v = [np.broadcast_to(M[:, c], angles_rad.shape[:-1]) for c in range(3)]
+    for axis, index in reversed(attitude.DCM_FORMS[form]):
+        i, j = _MIXED[axis]
+        a = angles_rad[..., index]
+        c, s = np.cos(a), np.sin(a)
+        v[i], v[j] = c * v[i] + s * v[j], c * v[j] - s * v[i]
+    return np.stack(v, axis=-1)
 
 
 def ls_bias(data: EstimationData, angles_rad: ArrayLike, reference_field_G: ArrayLike | None = None) -> NDArray[np.float64]:

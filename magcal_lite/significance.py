@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
+from scipy import special
 
 from magcal_lite._validation import as_count, as_float_array, as_scalar, check_choice
 
@@ -92,8 +92,10 @@ def pooled_sd(groups: list[ArrayLike] | tuple[ArrayLike, ...], level: float = 0.
     dof = sum(x.size - 1 for x in xs)
     var = sum((x.size - 1) * x.var(ddof=1) for x in xs) / dof
     sd = float(np.sqrt(var))
-    lo = sd * np.sqrt(dof / stats.chi2.ppf(0.5 + lv / 2, dof))
-    hi = sd * np.sqrt(dof / stats.chi2.ppf(0.5 - lv / 2, dof))
+    # The chi-square quantiles as scipy.stats.chi2.ppf computes them (2 P^-1(dof/2, q)), from
+    # scipy.special: importing scipy.stats costs the command line half a second.
+    lo = sd * np.sqrt(dof / (2 * special.gammaincinv(dof / 2, 0.5 + lv / 2)))
+    hi = sd * np.sqrt(dof / (2 * special.gammaincinv(dof / 2, 0.5 - lv / 2)))
     return PooledSD(sd=sd, dof=int(dof), interval=(float(lo), float(hi)), level=lv)
 
 
@@ -127,6 +129,8 @@ def variance_tests(a: ArrayLike, b: ArrayLike) -> VarianceTest:
             raise ValueError(f"{name} must not be constant: its variance is zero, and no test of variances is defined")
     ratio = float(x.var(ddof=1) / y.var(ddof=1))
     d1, d2 = x.size - 1, y.size - 1
+    from scipy import stats
+
     f_p = float(min(1.0, 2 * min(stats.f.cdf(ratio, d1, d2), stats.f.sf(ratio, d1, d2))))
     return VarianceTest(ratio, f_p, float(stats.levene(x, y, center="mean").pvalue),
                         float(stats.levene(x, y, center="median").pvalue))
@@ -170,6 +174,8 @@ def pitman_morgan(a: ArrayLike, b: ArrayLike) -> PitmanMorgan:
     r = float(np.corrcoef(s, d)[0, 1])
     n = x.size
     t = r * np.sqrt((n - 2) / max(1.0 - r * r, np.finfo(float).tiny))
+    from scipy import stats
+
     return PitmanMorgan(ratio, r, float(min(1.0, 2 * stats.t.sf(abs(t), n - 2))))
 
 
@@ -186,6 +192,8 @@ def hotelling_mean_test(errors: ArrayLike) -> float:
     n, k = e.shape
     mean = e.mean(axis=0)
     t2 = n * mean @ np.linalg.solve(np.cov(e, rowvar=False).reshape(k, k), mean)
+    from scipy import stats
+
     return float(stats.f.sf((n - k) / (k * (n - 1)) * t2, k, n - k))
 
 
