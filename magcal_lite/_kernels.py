@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["BACKENDS", "check_backend", "numba_available", "mark_attitude", "run_ekf"]
+__all__ = ["BACKENDS", "check_backend", "numba_available", "mark_attitude", "run_ekf", "body_field"]
 
 #: The choices of ``backend``.
 BACKENDS: tuple[str, ...] = ("auto", "numba", "numpy")
@@ -226,3 +226,27 @@ def run_linear(model: Any, x: NDArray[np.float64], P: NDArray[np.float64], z: ND
     module.run_linear(module.Kernel(source), slot, source.layout.size, x, np.ascontiguousarray(np.broadcast_to(P, (trials, n, n))),
                       z.reshape(-1), bu, prm, out["x"], out["P"], out["x_prior"], out["P_prior"], out["y"], out["S"], out["nis"])
     return FilterRun(updated=~skip, **out)
+
+
+def body_field(angles: NDArray[np.float64], M: NDArray[np.float64], form: str,
+               measured: NDArray[np.float64] | None = None, backend: str = "auto") -> NDArray[np.float64] | None:
+    """A(angles) M, (N, K, 3), through the compiled kernel, for roll, pitch, yaw ``angles``
+    (N, K, 3), rad, M (K, 3) and a DCM form of ``rotations.DCM_FORMS``; or, given ``measured``
+    (N, K, 3), the mean over k of measured - A M, (N, 3) (eq. 5.4). None without numba (the
+    caller then runs NumPy: ``estimation.rotate_field`` and ``estimation.ls_bias``), or for
+    ``backend="numpy"``."""
+    module = _driver(check_backend(backend), True, "field")
+    if module is None:
+        return None
+    from magcal_lite.rotations import DCM_FORMS
+
+    seq = np.array(DCM_FORMS[form], dtype=np.int64)
+    N, K = angles.shape[:2]
+    M = np.ascontiguousarray(M, dtype=float)
+    if measured is None:
+        out = np.empty((N, K, 3))
+        module.body_field(angles, M, seq, out)
+    else:
+        out = np.empty((N, 3))
+        module.mean_residual(angles, M, seq, measured, out)
+    return out

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite import attitude, ekf, lsq, significance
+from magcal_lite import _kernels, attitude, ekf, lsq, significance
 from magcal_lite import constants as C
 from magcal_lite import field as fieldmod
 from magcal_lite._validation import as_count, as_float_array, as_scalar, check_choice, check_rng
@@ -266,16 +266,18 @@ def _check_data(data: object) -> EstimationData:
 
 
 def body_field(data: EstimationData, angles_rad: ArrayLike, name: str,
-               reference_field_G: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+               reference_field_G: NDArray[np.float64] | None = None, *,
+               backend: str = "auto") -> NDArray[np.float64]:
     """A(angles_k) M_k for every trial over steps 1 ... n_steps, (N, n_steps, 3), G.
 
     ``angles_rad`` (N, n_steps + 1, 3) are roll, pitch, yaw in rad, checked under ``name``; M is
-    ``reference_field_G`` (default ``data.reference_field_G``).
+    ``reference_field_G`` (default ``data.reference_field_G``); ``backend`` as for
+    :func:`rotate_field`.
     """
     d = _check_data(data)
     ang = _trial_angles(angles_rad, name, d)
     M = d.reference_field_G if reference_field_G is None else reference_field_G
-    return rotate_field(ang[:, 1:], M[1:], d.setup.params.dcm_form)
+    return rotate_field(ang[:, 1:], M[1:], d.setup.params.dcm_form, backend=backend)
 
 
 #: The components an elementary frame rotation R_axis mixes: (i, j) with, for the angle a,
@@ -284,14 +286,21 @@ def body_field(data: EstimationData, angles_rad: ArrayLike, name: str,
 _MIXED = {1: (1, 2), 2: (2, 0), 3: (0, 1)}
 
 
-def rotate_field(angles_rad: NDArray[np.float64], M: NDArray[np.float64], form: str) -> NDArray[np.float64]:
+def rotate_field(angles_rad: NDArray[np.float64], M: NDArray[np.float64], form: str, *,
+                 backend: str = "auto") -> NDArray[np.float64]:
     """A(angles) M, (..., K, 3), for roll, pitch, yaw ``angles_rad`` (..., K, 3), rad, and M (K, 3).
 
     The same as ``einsum("...kij,kj->...ki", attitude.dcm(roll, pitch, yaw, form), M)`` to
     rounding, without building the matrices: the rotations of ``DCM_FORMS[form]`` turn M one
-    after another, last first, two components each (a tenth of the time for the harness's
-    trials).
+    after another, last first, two components each. ``backend`` as for
+    :func:`magcal_lite.ekf.run_filter`: "auto" runs a compiled kernel for (N, K, 3) angles where
+    numba is installed (equal to this code to rounding), "numpy" the code below.
     """
+    _kernels.check_backend(backend)
+    if backend != "numpy" and angles_rad.ndim == 3:
+        compiled = _kernels.body_field(angles_rad, M, form, backend=backend)
+        if compiled is not None:
+            return compiled
     v = [np.broadcast_to(M[:, c], angles_rad.shape[:-1]) for c in range(3)]
     for axis, index in reversed(attitude.DCM_FORMS[form]):
         i, j = _MIXED[axis]
@@ -301,7 +310,8 @@ def rotate_field(angles_rad: NDArray[np.float64], M: NDArray[np.float64], form: 
     return np.stack(v, axis=-1)
 
 
-def ls_bias(data: EstimationData, angles_rad: ArrayLike, reference_field_G: ArrayLike | None = None) -> NDArray[np.float64]:
+def ls_bias(data: EstimationData, angles_rad: ArrayLike, reference_field_G: ArrayLike | None = None, *,
+            backend: str = "auto") -> NDArray[np.float64]:
     """Eq. 5.4 for every trial, with the attitude from some source, over steps 1 ... n_steps.
 
     Parameters
@@ -311,6 +321,9 @@ def ls_bias(data: EstimationData, angles_rad: ArrayLike, reference_field_G: Arra
         Roll, pitch, yaw used to build A_k, rad.
     reference_field_G : array_like, shape (n_steps + 1, 3), optional
         The reference field M_k (default ``data.reference_field_G``).
+    backend : {"auto", "numba", "numpy"}
+        "auto": the field and the mean in one compiled pass where numba is installed (equal to
+        the NumPy code to rounding); "numpy": the code below.
 
     Returns
     -------
@@ -321,7 +334,13 @@ def ls_bias(data: EstimationData, angles_rad: ArrayLike, reference_field_G: Arra
     M = d.reference_field_G if reference_field_G is None else as_float_array(reference_field_G, "reference_field_G")
     if M.shape != d.reference_field_G.shape:
         raise ValueError(f"reference_field_G must have shape {d.reference_field_G.shape}; got {M.shape}")
-    residual = d.magnetometer_G[:, 1:] - body_field(d, angles_rad, "angles_rad", M)
+    if _kernels.check_backend(backend) != "numpy":
+        ang = _trial_angles(angles_rad, "angles_rad", d)
+        compiled = _kernels.body_field(ang[:, 1:], M[1:], d.setup.params.dcm_form, d.magnetometer_G[:, 1:],
+                                        backend)
+        if compiled is not None:
+            return compiled
+    residual = d.magnetometer_G[:, 1:] - body_field(d, angles_rad, "angles_rad", M, backend="numpy")
     # Eq. 5.4 is the mean residual: lsq.estimate_bias with A = I and M = 0 on the residuals.
     n = residual.shape[1]
     eye = np.broadcast_to(np.eye(3), (n, 3, 3))
