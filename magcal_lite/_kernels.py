@@ -157,11 +157,13 @@ def run_ekf(kf: Any, z: NDArray[np.float64], truth: NDArray[np.float64] | None, 
     prm = np.array([values[name] for name in source.params])
     slot = tuple(source.layout.slot.get(k, -1) for k in module.SLOTS)
     roll = -1 if kf.roll_index is None else kf.roll_index
-    out = dict(xs=np.empty((N, n_steps + 1, n)), pd=np.empty((N, n_steps + 1, n)), ys=np.empty((N, n_steps, m)),
-               nis=np.empty((N, n_steps)), nees=np.empty((N, n_steps + 1) if truth is not None else (0, 0)),
+    # The histories are written trials innermost and returned as (trials, steps, ...) views of
+    # that memory: the kernel then writes whole cache lines in order (see _kernels_numba._write).
+    out = dict(xs=np.empty((n_steps + 1, n, N)), pd=np.empty((n_steps + 1, n, N)), ys=np.empty((n_steps, m, N)),
+               nis=np.empty((n_steps, N)), updated=np.empty((n_steps, N), dtype=np.bool_), nees=np.empty((N, n_steps + 1) if truth is not None else (0, 0)),
                cross=np.zeros(N, dtype=np.int64), x_end=np.empty((N, n)), P_end=np.empty((N, n, n)),
                y_end=np.empty((N, m)), S_end=np.empty((N, m, m)), nis_end=np.empty(N))
-    flat = [a.reshape(-1) if name in ("xs", "pd", "ys", "nis") else a for name, a in out.items()]
+    flat = [a.reshape(-1) if name in ("xs", "pd", "ys", "nis", "updated") else a for name, a in out.items()]
     bad = module.run_ekf(module.Kernel(source), slot, source.layout.size, model == "bias", n_steps,
                          np.ascontiguousarray(kf.x), np.ascontiguousarray(kf.P), np.ascontiguousarray(z).reshape(-1),
                          fields, prm, np.ascontiguousarray(truth if truth is not None else np.zeros(0)).reshape(-1), roll,
@@ -169,7 +171,8 @@ def run_ekf(kf: Any, z: NDArray[np.float64], truth: NDArray[np.float64] | None, 
     if bad:
         return None
     kf.x, kf.P, kf.y, kf.S, kf.nis = out["x_end"], out["P_end"], out["y_end"], out["S_end"], out["nis_end"]
-    return FilterHistory(x=out["xs"], P_diag=out["pd"], y=out["ys"], nis=out["nis"], updated=~np.isnan(z).any(axis=-1),
+    xs, pd, ys = (np.moveaxis(out[name], -1, 0) for name in ("xs", "pd", "ys"))
+    return FilterHistory(x=xs, P_diag=pd, y=ys, nis=out["nis"].T, updated=out["updated"].T,
                          nees=out["nees"] if truth is not None else None,
                          roll_crossings=out["cross"] if kf.roll_index is not None else None)
 
@@ -235,9 +238,9 @@ def body_field(angles: NDArray[np.float64], M: NDArray[np.float64], form: str,
     (N, K, 3), the mean over k of measured - A M, (N, 3) (eq. 5.4). None without numba (the
     caller then runs NumPy: ``estimation.rotate_field`` and ``estimation.ls_bias``), or for
     ``backend="numpy"``."""
-    module = _driver(check_backend(backend), True, "field")
-    if module is None:
+    if _driver(check_backend(backend), True, "field") is None:
         return None
+    from magcal_lite import _kernels_field as module
     from magcal_lite.rotations import DCM_FORMS
 
     seq = np.array(DCM_FORMS[form], dtype=np.int64)

@@ -1,9 +1,10 @@
 """The compiled drivers of the batched filters (numba); imported only when numba is.
 
 Used through ``magcal_lite._kernels``. Each driver runs chunks of ``CHUNK`` trials through all
-steps: a scalar pass reads the measurements and evaluates the sines and cosines, a vectorised
-pass runs the model's straight-line step (``_kernel_source.StepSource``) for every trial of the
-chunk, and a scalar pass writes the history. A driver is compiled once per model structure (its
+steps: a pass reads the measurements (``BLOCK`` steps at a time) and evaluates the sines and
+cosines, a vectorised pass runs the model's straight-line step (``_kernel_source.StepSource``)
+for every trial of the chunk, and a vectorised pass writes the EKF's history, which is laid out
+with the trials innermost (``_write``) and returned as (trials, steps, ...) views. A driver is compiled once per model structure (its
 ``key``, a string literal) and cached on disk beside this module, or, where that is read-only,
 in numba's user cache.
 """
@@ -42,6 +43,10 @@ _OPTIONS = dict(cache=_cache_writable(), fastmath={"contract"}, error_model="num
 #: change makes numba recompile the drivers; the generated steps carry them in their keys.
 CHUNK = 64
 STRIDE = CHUNK + 4
+#: Steps whose measurements are read at once per trial: a trial's rows of BLOCK steps lie
+#: together in the caller's (trials, steps, m) array, so that each visit to its page reads BLOCK
+#: rows, not one.
+BLOCK = 8
 _FLAGS = ("contract",)
 
 
@@ -271,6 +276,34 @@ def _measurements(w, slot, z, m, per, k, t0, nc):
 
 
 @njit(**_OPTIONS)
+def _fetch(z, m, per, k0, count, t0, nc, zb):
+    """The measurements of steps k0 ... k0 + count - 1 into ``zb`` (slot kk * m + r, trial t):
+    ``z`` is the flat (trials, steps, m) array, ``per`` = steps * m its trial stride; each
+    trial's rows of the block are read at once (together in memory), trial after trial."""
+    for t in range(nc):
+        row = (t0 + t) * per + k0 * m
+        for j in range(count * m):
+            zb[j * CHUNK + t] = z[row + j]
+
+
+@njit(**_OPTIONS)
+def _block_measurements(w, slot, zb, kk, m, nc):
+    """Measurements of step kk of the block in ``zb`` into their slots; a row with NaN is a gap
+    (skip = 1, z = 0). (Through views, so that the loops over the trials vectorise.)"""
+    gap = w[slot[4] * STRIDE:slot[4] * STRIDE + nc]
+    gap[:] = 0.0
+    for r in range(m):
+        src = zb[(kk * m + r) * CHUNK:(kk * m + r) * CHUNK + nc]
+        for t in range(nc):
+            gap[t] = 1.0 if math.isnan(src[t]) else gap[t]
+    for r in range(m):
+        src = zb[(kk * m + r) * CHUNK:(kk * m + r) * CHUNK + nc]
+        dst = w[(slot[3] + r) * STRIDE:(slot[3] + r) * STRIDE + nc]
+        for t in range(nc):
+            dst[t] = 0.0 if gap[t] != 0.0 else src[t]
+
+
+@njit(**_OPTIONS)
 def _roll_sides(w, slot, roll, side, cross, t0, nc, count):
     """Count the roll estimates crossing +/-90 deg (cos changes sign) since the last call; the
     cosine of roll is read from the trig slots, where :func:`_trig` has just put it."""
@@ -283,22 +316,30 @@ def _roll_sides(w, slot, roll, side, cross, t0, nc, count):
 
 
 @njit(**_OPTIONS)
-def _record(w, slot, n, m, steps, t0, nc, k, xs, pd, ys, nis):
-    """The state after step k (x, diag P) and, for k >= 1, its innovation and NIS (NaN on a gap),
-    into the flat (trials, steps + 1, n), (trials, steps, m) and (trials, steps) histories; each
-    trial's rows are written at once (one page each), trial after trial."""
+def _write(w, slot, n, m, N, nc, t0, k, xs, pd, ys, nis, updated):
+    """The state after step k (x, diag P) and, for k >= 1, its innovation and NIS (NaN on a
+    gap) and whether it was updated, into the flat histories laid out trials innermost,
+    (steps + 1, n, trials), (steps, m, trials) and (steps, trials): each slot's values for the
+    chunk are consecutive there, so the writes are whole cache lines, in order (through views,
+    so that they vectorise)."""
+    for i in range(n + n):
+        at = slot[0] + i if i < n else slot[1] + (i - n) * n - (i - n) * (i - n - 1) // 2
+        out = xs if i < n else pd
+        row = (k * n + (i if i < n else i - n)) * N + t0
+        out[row:row + nc] = w[at * STRIDE:at * STRIDE + nc]
+    if k == 0:
+        return
+    gap = w[slot[4] * STRIDE:slot[4] * STRIDE + nc]
+    done = updated[(k - 1) * N + t0:(k - 1) * N + t0 + nc]
     for t in range(nc):
-        g = t0 + t
-        out = (g * (steps + 1) + k) * n
-        for i in range(n):
-            xs[out + i] = w[(slot[0] + i) * STRIDE + t]
-            pd[out + i] = w[(slot[1] + i * n - i * (i - 1) // 2) * STRIDE + t]
-        if k > 0:
-            gap = w[slot[4] * STRIDE + t] != 0.0
-            out = (g * steps + k - 1) * m
-            for r in range(m):
-                ys[out + r] = np.nan if gap else w[(slot[5] + r) * STRIDE + t]
-            nis[g * steps + k - 1] = np.nan if gap else w[slot[6] * STRIDE + t]
+        done[t] = gap[t] == 0.0
+    for r in range(m + 1):
+        at = slot[5] + r if r < m else slot[6]
+        src = w[at * STRIDE:at * STRIDE + nc]
+        row = ((k - 1) * m + r) * N + t0 if r < m else (k - 1) * N + t0
+        dst = ys[row:row + nc] if r < m else nis[row:row + nc]
+        for t in range(nc):
+            dst[t] = np.nan if gap[t] != 0.0 else src[t]
 
 
 @njit(**_OPTIONS)
@@ -323,14 +364,16 @@ SLOTS = ("x", "P", "trig", "z", "skip", "y", "nis", "S", "truth", "nees", "bu", 
 
 
 @njit(**_OPTIONS)
-def run_ekf(kernel, slot, size, with_field, steps, x0, P0, z, fields, prm_array, truth, roll, xs, pd, ys, nis, nees,
-            cross, x_end, P_end, y_end, S_end, nis_end):
+def run_ekf(kernel, slot, size, with_field, steps, x0, P0, z, fields, prm_array, truth, roll, xs, pd, ys, nis, updated,
+            nees, cross, x_end, P_end, y_end, S_end, nis_end):
     """Run the EKF of ``kernel`` over every trial (see ``magcal_lite._kernels.run_ekf``);
     returns True if the run met a state the reference refuses (the results are then void).
-    ``z``, ``truth``, ``xs``, ``pd``, ``ys`` and ``nis`` are flat views of their C-ordered arrays."""
+    ``z`` and ``truth`` are flat views of their C-ordered (trials, steps, ...) arrays; ``xs``,
+    ``pd``, ``ys`` and ``nis`` of the histories laid out trials innermost (see :func:`_write`)."""
     N, n = x0.shape
     m = y_end.shape[1]
     w = np.zeros(size * STRIDE)
+    zb = np.empty(BLOCK * m * CHUNK)
     side = np.zeros(CHUNK, dtype=np.bool_)
     with_truth = truth.size > 0
     prm = _parameters(prm_array, kernel)
@@ -338,7 +381,7 @@ def run_ekf(kernel, slot, size, with_field, steps, x0, P0, z, fields, prm_array,
     for t0 in range(0, N, CHUNK):
         nc = min(CHUNK, N - t0)
         _load(w, slot, x0, P0, t0, nc)
-        _record(w, slot, n, m, steps, t0, nc, 0, xs, pd, ys, nis)
+        _write(w, slot, n, m, N, nc, t0, 0, xs, pd, ys, nis, updated)
         for k in range(steps + 1):
             if with_truth:
                 for i in range(n):
@@ -353,7 +396,10 @@ def run_ekf(kernel, slot, size, with_field, steps, x0, P0, z, fields, prm_array,
                 _roll_sides(w, slot, roll, side, cross, t0, nc, k > 0)
             if k == steps:
                 break
-            _measurements(w, slot, z, m, steps * m, k, t0, nc)
+            kk = k % BLOCK
+            if kk == 0:
+                _fetch(z, m, steps * m, k, min(BLOCK, steps - k), t0, nc, zb)
+            _block_measurements(w, slot, zb, kk, m, nc)
             field = (fields[k + 1, 0], fields[k + 1, 1], fields[k + 1, 2])
             for t in range(nc):
                 _step(w, t, prm, field, kernel)
@@ -361,7 +407,7 @@ def run_ekf(kernel, slot, size, with_field, steps, x0, P0, z, fields, prm_array,
                 bad = _trig(w, slot, True, nc) or bad
             for t in range(nc):
                 _update(w, t, prm, field, kernel)
-            _record(w, slot, n, m, steps, t0, nc, k + 1, xs, pd, ys, nis)
+            _write(w, slot, n, m, N, nc, t0, k + 1, xs, pd, ys, nis, updated)
         _final(w, slot, n, m, t0, nc, x_end, P_end, y_end, S_end, nis_end)
     return bad
 
@@ -407,74 +453,3 @@ def run_linear(kernel, slot, size, x0, P0, z, bu, prm_array, xs, Ps, xps, Pps, y
                 for r in range(m):
                     ys[g, k, r] = np.nan if gap else w[(slot[5] + r) * STRIDE + t]
                 nis[g, k] = np.nan if gap else w[slot[6] * STRIDE + t]
-
-
-# --- the body-frame field of the estimation harness: A(angles) M, and eq. 5.4's mean residual --
-
-@njit(inline="always", **_OPTIONS)
-def _turn(v0, v1, v2, axis, c, s):
-    """R_axis v for the frame rotation of cosine c and sine s (``rotations.rotation``)."""
-    if axis == 1:
-        return v0, c * v1 + s * v2, c * v2 - s * v1
-    if axis == 2:
-        return c * v0 - s * v2, v1, c * v2 + s * v0
-    return c * v0 + s * v1, c * v1 - s * v0, v2
-
-
-@njit(**_OPTIONS)
-def _field_trig(angles, n, seq, ang, cs, sn):
-    """Cosines and sines of trial n's angles, rotation by rotation, into cs and sn (3, K)."""
-    K = ang.shape[0]
-    for r in range(3):
-        index = seq[r, 1]
-        for k in range(K):
-            ang[k] = angles[n, k, index]
-        cos_out, sin_out = cs[r], sn[r]
-        far = 0
-        for k in range(K):
-            sin_k, cos_k = _sincos(ang[k])
-            cos_out[k] = cos_k
-            sin_out[k] = sin_k
-            far += 0 if abs(ang[k]) <= _REDUCED else 1
-        if far:
-            for k in range(K):
-                if not abs(ang[k]) <= _REDUCED:
-                    cos_out[k] = math.cos(ang[k])
-                    sin_out[k] = math.sin(ang[k])
-
-
-@njit(inline="always", **_OPTIONS)
-def _body(M, k, seq, cs, sn):
-    """A M[k] with the k-th cosines and sines of the three rotations ``seq``, last first."""
-    v0, v1, v2 = M[k, 0], M[k, 1], M[k, 2]
-    for r in range(2, -1, -1):
-        v0, v1, v2 = _turn(v0, v1, v2, seq[r, 0], cs[r, k], sn[r, k])
-    return v0, v1, v2
-
-
-@njit(**_OPTIONS)
-def body_field(angles, M, seq, out):
-    """A(angles[n, k]) M[k] into ``out`` (N, K, 3), for angles (N, K, 3) and M (K, 3); A is the
-    product of the rotations ``seq`` ((axis, angle index) rows, left to right)."""
-    N, K = angles.shape[0], angles.shape[1]
-    ang, cs, sn = np.empty(K), np.empty((3, K)), np.empty((3, K))
-    for n in range(N):
-        _field_trig(angles, n, seq, ang, cs, sn)
-        for k in range(K):
-            out[n, k, 0], out[n, k, 1], out[n, k, 2] = _body(M, k, seq, cs, sn)
-
-
-@njit(**_OPTIONS)
-def mean_residual(angles, M, seq, mag, out):
-    """Eq. 5.4: the mean over k of mag[n, k] - A(angles[n, k]) M[k] into ``out`` (N, 3)."""
-    N, K = angles.shape[0], angles.shape[1]
-    ang, cs, sn = np.empty(K), np.empty((3, K)), np.empty((3, K))
-    for n in range(N):
-        _field_trig(angles, n, seq, ang, cs, sn)
-        s0 = s1 = s2 = 0.0
-        for k in range(K):
-            v0, v1, v2 = _body(M, k, seq, cs, sn)
-            s0 += mag[n, k, 0] - v0
-            s1 += mag[n, k, 1] - v1
-            s2 += mag[n, k, 2] - v2
-        out[n, 0], out[n, 1], out[n, 2] = s0 / K, s1 / K, s2 / K

@@ -41,6 +41,7 @@ from magcal_lite.estimation import (  # noqa: F401 (re-exported: the harness's n
     crlb_sd,
     ls_bias,
     method_attitudes,
+    rotate_field,
     simulate_estimation,
     thesis_noise_estimate,
 )

@@ -194,6 +194,29 @@ def test_json_and_printout_hold_the_right_numbers(tmp_path):
             assert se == pytest.approx(block[m]["se"][i], abs=6e-6)
 
 
+def test_two_tables_in_one_process_give_each_table_s_own_numbers(tmp_path):
+    """--table 5.2 --table 5.3 runs both in one process (Table 5.3 reusing 5.2's EKF2) and writes
+    the numbers that each table's own run writes."""
+    paths = {name: tmp_path / f"{name}.json" for name in ("5.2", "5.3", "both")}
+    for name, tables in (("5.2", ["5.2"]), ("5.3", ["5.3"]), ("both", ["5.2", "5.3"])):
+        args = [a for t in tables for a in ("--table", t)]
+        p = run("compare", "--trials", "3", "--seed", "2", *args, "--json", str(paths[name]), "--quiet")
+        assert p.returncode == 0, p.stderr
+    runs = {name: json.loads(path.read_text()) for name, path in paths.items()}
+    for r in runs.values():
+        for key in ("table_5_2", "table_5_3"):
+            if key in r:
+                r[key].pop("seconds")
+    both = runs["both"]
+    assert both["table_5_2"] == runs["5.2"]["table_5_2"] and both["table_5_3"] == runs["5.3"]["table_5_3"]
+    assert both["noise_estimates"] == runs["5.2"]["noise_estimates"] and "table_5_1" not in both
+    from magcal_lite import cli
+
+    assert cli.total_work(3, ["5.2", "5.3"]) == 6 and cli.total_work(3, "all") > 6
+    with pytest.raises(ValueError, match="table"):
+        cli.compare(3, 2, ["5.2", "5.4"])
+
+
 def test_the_plumbing_lives_in_cli_and_stays_importable_from_comparison():
     from magcal_lite import cli, comparison, estimation
 

@@ -52,6 +52,7 @@ def assert_same_history(a, b):
             assert_same_quadratic_form(getattr(a, name), getattr(b, name), name)
         else:
             assert_same(getattr(a, name), getattr(b, name), name)
+    np.testing.assert_array_equal(a.updated, b.updated)
     if b.roll_crossings is None:
         assert a.roll_crossings is None
     else:
@@ -304,3 +305,30 @@ def test_kernel_sources_are_regenerated_from_their_keys():
     assert again.source == source.source and set(again.functions()) == {"predict", "update", "nees", "parameters"}
     with pytest.raises(ValueError, match="does not match"):
         StepSource.from_key(source.key[:-1] + ("0" if source.key[-1] != "0" else "1"))
+
+
+# --- the estimation harness's body-frame field and eq. 5.4 --------------------------------------
+
+
+@pytest.mark.parametrize("form", ["printed", "213", "321"])
+def test_the_body_field_and_eq_5_4_equal_the_reference(form):
+    """The compiled A(angles) M and mean residual equal the NumPy code, for every DCM form, on
+    C-ordered angles and on strided views (a filter's history), with angles beyond the range of
+    the kernel's own sine and cosine and a NaN (both then from libm, as NumPy's)."""
+    from magcal_lite import estimation
+
+    rng = np.random.default_rng(5)
+    angles = rng.uniform(-4.0, 4.0, (40, 601, 3))
+    angles[3, 7, 1], angles[5, 9, 2], angles[6, 2, 0] = 2.5e5, -1e7, np.nan
+    M = rng.normal(size=(601, 3))
+    for view in (angles, np.moveaxis(np.ascontiguousarray(np.moveaxis(angles, 0, -1)), -1, 0)[:, 1:]):
+        K = view.shape[1]
+        ours = estimation.rotate_field(view, M[-K:], form)
+        reference = estimation.rotate_field(view, M[-K:], form, backend="numpy")
+        assert_same(ours, reference, f"A M, {form}")
+    setup = comparison.EstimationSetup(params=attitude.AttitudeParams(dcm_form=form))
+    data = comparison.simulate_estimation(setup, 30, np.random.default_rng(6))
+    for att in (data.measured_states[..., :3], data.states[..., :3] + 0.01):
+        assert_same(estimation.ls_bias(data, att), estimation.ls_bias(data, att, backend="numpy"), "eq. 5.4")
+    with pytest.raises(ValueError, match="backend"):
+        estimation.ls_bias(data, data.states[..., :3], backend="fast")
