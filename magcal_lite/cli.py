@@ -25,6 +25,7 @@ from magcal_lite.estimation import (
     TABLE_NOISE_G,
     TABLES,
     EstimationSetup,
+    simulate_tables,
     thesis_noise_estimate,
 )
 
@@ -127,31 +128,35 @@ def compare(trials: int, seed: int, table: str | Sequence[str] = "all", *,
             progress: Progress | None = None, chunk: int = 100) -> ComparisonRun:
     """Run the tables the command line asks for, from one seed.
 
-    ``table`` is ``"5.1"``, ``"5.2"``, ``"5.3"``, ``"all"`` or a sequence of them (such as
-    ``("5.2", "5.3")``). Each table draws from its own generator,
-    ``numpy.random.default_rng([seed, k])`` with k = 1 (5.1), 2 (5.1 random), 3 (5.2 and 5.3:
-    the same generator state for both, so that their trials share the state noise and the
-    magnetometer's standard normals; Table 5.3 then reuses Table 5.2's EKF2, whose rate
-    measurements are the same). A table's numbers do not depend on which others ran with it.
+    ``table``: ``"5.1"``, ``"5.2"``, ``"5.3"``, ``"all"`` or a sequence of them,
+    such as ``("5.2", "5.3")``. Each table draws from its own generator,
+    ``numpy.random.default_rng([seed, k])``: k = 1 (5.1), 2 (5.1 random) and 3
+    (5.2 and 5.3: the same draws for both, ``simulate_tables``, so that their
+    trials share the state noise and the magnetometer's standard normals; Table 5.3
+    then reuses Table 5.2's EKF2, whose rate measurements are the same). A table's
+    numbers do not depend on which other tables ran with it.
     """
     n = as_count(trials, "trials", minimum=2)
     wanted = _tables(table)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
-    t51 = t51r = t52 = t53 = None
+    t51 = t51r = None
     if "5.1" in wanted:
+        rows = ann_calibration.table_5_1_parameters()
         rng = np.random.default_rng([seed, 1])
-        t51 = run_ann_table(ann_calibration.table_5_1_parameters(), rng, progress=progress)
+        t51 = run_ann_table(rows, rng, progress=progress)
         rng = np.random.default_rng([seed, 2])
-        t51r = run_ann_table(ann_calibration.draw_parameters(n, rng), rng, progress=progress)
-    if "5.2" in wanted:
-        rng = np.random.default_rng([seed, 3])
-        t52 = run_estimation_table(EstimationSetup.table("5.2"), n, rng, chunk=chunk,
-                                   progress=progress)
-    if "5.3" in wanted:
-        rng = np.random.default_rng([seed, 3])
-        t53 = run_estimation_table(EstimationSetup.table("5.3"), n, rng, chunk=chunk,
-                                   progress=progress, reuse=t52)
+        drawn = ann_calibration.draw_parameters(n, rng)
+        t51r = run_ann_table(drawn, rng, progress=progress)
+    names = [t for t in ("5.2", "5.3") if t in wanted]
+    setups = [EstimationSetup.table(t) for t in names]
+    rng = np.random.default_rng([seed, 3])
+    data = simulate_tables(setups, n, rng) if names else []      # one draw for both
+    done: dict[str, TableResult] = {}
+    for name, setup, sim in zip(names, setups, data):
+        done[name] = run_estimation_table(setup, n, None, chunk=chunk, data=sim,
+                                          progress=progress, reuse=done.get("5.2"))
+    t52, t53 = done.get("5.2"), done.get("5.3")
     result = to_json(seed, n, table_5_1=t51, table_5_1_random=t51r, table_5_2=t52,
                      table_5_3=t53)
     return ComparisonRun(t51, t51r, t52, t53, result)

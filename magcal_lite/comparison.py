@@ -43,6 +43,7 @@ from magcal_lite.estimation import (  # noqa: F401 (re-exported: the harness's n
     method_attitudes,
     rotate_field,
     simulate_estimation,
+    simulate_tables,
     thesis_noise_estimate,
 )
 

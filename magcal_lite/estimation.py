@@ -41,6 +41,7 @@ __all__ = [
     "EstimationSetup",
     "EstimationData",
     "simulate_estimation",
+    "simulate_tables",
     "body_field",
     "rotate_field",
     "ls_bias",
@@ -210,13 +211,15 @@ class EstimationData:
         return int(self.states.shape[0])
 
 
-def simulate_estimation(setup: EstimationSetup, n_trials: int, rng: np.random.Generator, *,
+def simulate_estimation(setup: EstimationSetup, n_trials: int,
+                        rng: np.random.Generator, *,
                         true_field_G: ArrayLike | None = None) -> EstimationData:
     """Simulate ``n_trials`` trials of the experiment of Tables 5.2-5.3.
 
-    The random numbers are drawn in a fixed order (state noise, gyro error, magnetometer noise),
-    the gyro error even when its standard deviation is 0, so that Tables 5.2 and 5.3 run from the
-    same seed share their state and magnetometer noise.
+    The random numbers are drawn in a fixed order (state noise, gyro error,
+    magnetometer noise), the gyro error even when its standard deviation is 0, so
+    that Tables 5.2 and 5.3 run from the same seed share their state and
+    magnetometer noise.
 
     Parameters
     ----------
@@ -225,16 +228,19 @@ def simulate_estimation(setup: EstimationSetup, n_trials: int, rng: np.random.Ge
     rng : numpy.random.Generator
         The only source of randomness.
     true_field_G : array_like, shape (n_steps + 1, 3), optional
-        The field the magnetometer sees (orbit frame, G), if not the reference dipole (e.g.
-        IGRF-14, :func:`magcal_lite.comparison.igrf_reference_field`).
+        The field the magnetometer sees (orbit frame, G), if not the reference dipole
+        (e.g. IGRF-14, :func:`magcal_lite.comparison.igrf_reference_field`).
     """
     if not isinstance(setup, EstimationSetup):
-        raise TypeError(f"setup must be an EstimationSetup; got {type(setup).__name__}")
+        kind = type(setup).__name__
+        raise TypeError(f"setup must be an EstimationSetup; got {kind}")
     n = as_count(n_trials, "n_trials")
     check_rng(rng)
-    traj = attitude.simulate(setup.n_steps, setup.params, rng, sigma=attitude.thesis_measurement_std(setup.sigma_unit),
+    sigma = attitude.thesis_measurement_std(setup.sigma_unit)
+    traj = attitude.simulate(setup.n_steps, setup.params, rng, sigma=sigma,
                              n_trials=n)
-    gyro = rng.standard_normal((n, setup.n_steps + 1, 3)) * np.radians(setup.gyro_noise_deg)
+    gyro_rad = np.radians(setup.gyro_noise_deg)
+    gyro = rng.standard_normal((n, setup.n_steps + 1, 3)) * gyro_rad
     measured = traj.measurements.copy()
     measured[..., :3] += gyro
     u_deg = fieldmod.argument_of_latitude_deg(traj.t_s, u0_deg=setup.u0_deg)
@@ -244,10 +250,54 @@ def simulate_estimation(setup: EstimationSetup, n_trials: int, rng: np.random.Ge
     else:
         truth = as_float_array(true_field_G, "true_field_G")
         if truth.shape != reference.shape:
-            raise ValueError(f"true_field_G must have shape {reference.shape} (orbit frame, G); got {truth.shape}")
-    body = rotate_field(traj.states[..., :3], truth, setup.params.dcm_form)    # A(x_k) M_k
-    mag = body + np.array(setup.true_bias_G) + setup.magnetometer_std_G * rng.standard_normal(body.shape)
-    return EstimationData(setup, traj.t_s, traj.states, measured, reference, truth, mag)
+            raise ValueError(f"true_field_G must have shape {reference.shape} "
+                             f"(orbit frame, G); got {truth.shape}")
+    angles = traj.states[..., :3]
+    body = rotate_field(angles, truth, setup.params.dcm_form)        # A(x_k) M_k
+    noise = setup.magnetometer_std_G * rng.standard_normal(body.shape)
+    mag = body + np.array(setup.true_bias_G) + noise
+    return EstimationData(setup, traj.t_s, traj.states, measured, reference, truth,
+                          mag)
+
+
+def simulate_tables(setups: Sequence[EstimationSetup], n_trials: int,
+                    rng: np.random.Generator) -> list[EstimationData]:
+    """:func:`simulate_estimation` for several setups from one set of random numbers.
+
+    The setups may differ in ``gyro_noise_deg``, ``magnetometer_std_G`` and ``true_bias_G``
+    only (Tables 5.2 and 5.3). Each result equals ``simulate_estimation(setup, n_trials, r)``
+    with ``r`` a generator in ``rng``'s present state, number for number: the same draws, in the
+    same order, scaled by each setup's own noise. Faster, for the command line: the draws and the
+    truth are made once, and the truth, which has no process noise and so is the same in every
+    trial, is stepped for one trial.
+    """
+    setups = list(setups)
+    if not setups or not all(isinstance(s, EstimationSetup) for s in setups):
+        raise TypeError("setups must be a non-empty sequence of EstimationSetup")
+    first = setups[0]
+    same = ("n_steps", "sigma_unit", "u0_deg", "params")
+    if any(getattr(s, a) != getattr(first, a) for s in setups for a in same):
+        raise ValueError(f"setups must agree in {', '.join(same)}")
+    n = as_count(n_trials, "n_trials")
+    check_rng(rng)
+    one = attitude.simulate(first.n_steps, first.params, rng=np.random.default_rng(0),
+                            measurement_std=np.zeros(6))           # the truth, one trial
+    states = np.broadcast_to(one.states, (n,) + one.states.shape).copy()
+    sigma = attitude.thesis_measurement_std(first.sigma_unit)
+    base = states + sigma * rng.standard_normal(states.shape)      # as attitude.simulate
+    z_gyro = rng.standard_normal((n, first.n_steps + 1, 3))
+    z_mag = rng.standard_normal((n, first.n_steps + 1, 3))
+    u_deg = fieldmod.argument_of_latitude_deg(one.t_s, u0_deg=first.u0_deg)
+    reference = fieldmod.dipole_field(u_deg)
+    body = rotate_field(states[:1, :, :3], reference, first.params.dcm_form)
+    body = np.broadcast_to(body, (n,) + body.shape[1:])
+    out = []
+    for setup in setups:
+        measured = base.copy()
+        measured[..., :3] += z_gyro * np.radians(setup.gyro_noise_deg)
+        mag = body + np.array(setup.true_bias_G) + setup.magnetometer_std_G * z_mag
+        out.append(EstimationData(setup, one.t_s, states, measured, reference, reference, mag))
+    return out
 
 
 def _trial_angles(value: ArrayLike, name: str, data: "EstimationData") -> NDArray[np.float64]:

@@ -217,6 +217,29 @@ def test_two_tables_in_one_process_give_each_table_s_own_numbers(tmp_path):
         cli.compare(3, 2, ["5.2", "5.4"])
 
 
+def test_simulate_tables_equals_simulate_estimation_table_by_table():
+    """The command line's one draw for Tables 5.2 and 5.3 gives, table by table, exactly the
+    trials that simulate_estimation draws from the same generator state; setups that differ in
+    anything but their noise and bias are refused."""
+    from dataclasses import replace
+
+    from magcal_lite import attitude, estimation
+
+    setups = [estimation.EstimationSetup.table(t, true_bias_G=(0.01, -0.02, 0.03)) for t in ("5.2", "5.3")]
+    for params in (attitude.AttitudeParams(), attitude.AttitudeParams(dcm_form="213", gravity_gradient=True)):
+        setups = [replace(s, params=params, n_steps=40) for s in setups]
+        both = estimation.simulate_tables(setups, 7, np.random.default_rng(11))
+        for setup, data in zip(setups, both):
+            alone = estimation.simulate_estimation(setup, 7, np.random.default_rng(11))
+            assert data.setup == setup
+            for name in ("t_s", "states", "measured_states", "reference_field_G", "true_field_G", "magnetometer_G"):
+                np.testing.assert_array_equal(getattr(data, name), getattr(alone, name), err_msg=name)
+    with pytest.raises(ValueError, match="agree"):
+        estimation.simulate_tables([setups[0], replace(setups[1], n_steps=41)], 3, np.random.default_rng(1))
+    with pytest.raises(TypeError, match="EstimationSetup"):
+        estimation.simulate_tables([], 3, np.random.default_rng(1))
+
+
 def test_the_plumbing_lives_in_cli_and_stays_importable_from_comparison():
     from magcal_lite import cli, comparison, estimation
 
