@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite import attitude, ekf, lsq, significance
+from magcal_lite import _kernels, attitude, ekf, lsq, significance
 from magcal_lite import constants as C
 from magcal_lite import field as fieldmod
 from magcal_lite._validation import as_count, as_float_array, as_scalar, check_choice, check_rng
@@ -41,7 +41,9 @@ __all__ = [
     "EstimationSetup",
     "EstimationData",
     "simulate_estimation",
+    "simulate_tables",
     "body_field",
+    "rotate_field",
     "ls_bias",
     "method_attitudes",
     "crlb_sd",
@@ -209,13 +211,15 @@ class EstimationData:
         return int(self.states.shape[0])
 
 
-def simulate_estimation(setup: EstimationSetup, n_trials: int, rng: np.random.Generator, *,
+def simulate_estimation(setup: EstimationSetup, n_trials: int,
+                        rng: np.random.Generator, *,
                         true_field_G: ArrayLike | None = None) -> EstimationData:
     """Simulate ``n_trials`` trials of the experiment of Tables 5.2-5.3.
 
-    The random numbers are drawn in a fixed order (state noise, gyro error, magnetometer noise),
-    the gyro error even when its standard deviation is 0, so that Tables 5.2 and 5.3 run from the
-    same seed share their state and magnetometer noise.
+    The random numbers are drawn in a fixed order (state noise, gyro error,
+    magnetometer noise), the gyro error even when its standard deviation is 0, so
+    that Tables 5.2 and 5.3 run from the same seed share their state and
+    magnetometer noise.
 
     Parameters
     ----------
@@ -224,16 +228,19 @@ def simulate_estimation(setup: EstimationSetup, n_trials: int, rng: np.random.Ge
     rng : numpy.random.Generator
         The only source of randomness.
     true_field_G : array_like, shape (n_steps + 1, 3), optional
-        The field the magnetometer sees (orbit frame, G), if not the reference dipole (e.g.
-        IGRF-14, :func:`magcal_lite.comparison.igrf_reference_field`).
+        The field the magnetometer sees (orbit frame, G), if not the reference dipole
+        (e.g. IGRF-14, :func:`magcal_lite.comparison.igrf_reference_field`).
     """
     if not isinstance(setup, EstimationSetup):
-        raise TypeError(f"setup must be an EstimationSetup; got {type(setup).__name__}")
+        kind = type(setup).__name__
+        raise TypeError(f"setup must be an EstimationSetup; got {kind}")
     n = as_count(n_trials, "n_trials")
     check_rng(rng)
-    traj = attitude.simulate(setup.n_steps, setup.params, rng, sigma=attitude.thesis_measurement_std(setup.sigma_unit),
+    sigma = attitude.thesis_measurement_std(setup.sigma_unit)
+    traj = attitude.simulate(setup.n_steps, setup.params, rng, sigma=sigma,
                              n_trials=n)
-    gyro = rng.standard_normal((n, setup.n_steps + 1, 3)) * np.radians(setup.gyro_noise_deg)
+    gyro_rad = np.radians(setup.gyro_noise_deg)
+    gyro = rng.standard_normal((n, setup.n_steps + 1, 3)) * gyro_rad
     measured = traj.measurements.copy()
     measured[..., :3] += gyro
     u_deg = fieldmod.argument_of_latitude_deg(traj.t_s, u0_deg=setup.u0_deg)
@@ -243,11 +250,54 @@ def simulate_estimation(setup: EstimationSetup, n_trials: int, rng: np.random.Ge
     else:
         truth = as_float_array(true_field_G, "true_field_G")
         if truth.shape != reference.shape:
-            raise ValueError(f"true_field_G must have shape {reference.shape} (orbit frame, G); got {truth.shape}")
-    A = attitude.dcm(traj.states[..., 0], traj.states[..., 1], traj.states[..., 2], setup.params.dcm_form)
-    body = np.einsum("nkij,kj->nki", A, truth)
-    mag = body + np.array(setup.true_bias_G) + setup.magnetometer_std_G * rng.standard_normal(body.shape)
-    return EstimationData(setup, traj.t_s, traj.states, measured, reference, truth, mag)
+            raise ValueError(f"true_field_G must have shape {reference.shape} "
+                             f"(orbit frame, G); got {truth.shape}")
+    angles = traj.states[..., :3]
+    body = rotate_field(angles, truth, setup.params.dcm_form)        # A(x_k) M_k
+    noise = setup.magnetometer_std_G * rng.standard_normal(body.shape)
+    mag = body + np.array(setup.true_bias_G) + noise
+    return EstimationData(setup, traj.t_s, traj.states, measured, reference, truth,
+                          mag)
+
+
+def simulate_tables(setups: Sequence[EstimationSetup], n_trials: int,
+                    rng: np.random.Generator) -> list[EstimationData]:
+    """:func:`simulate_estimation` for several setups from one set of random numbers.
+
+    The setups may differ in ``gyro_noise_deg``, ``magnetometer_std_G`` and ``true_bias_G``
+    only (Tables 5.2 and 5.3). Each result equals ``simulate_estimation(setup, n_trials, r)``
+    with ``r`` a generator in ``rng``'s present state, number for number: the same draws, in the
+    same order, scaled by each setup's own noise. Faster, for the command line: the draws and the
+    truth are made once, and the truth, which has no process noise and so is the same in every
+    trial, is stepped for one trial.
+    """
+    setups = list(setups)
+    if not setups or not all(isinstance(s, EstimationSetup) for s in setups):
+        raise TypeError("setups must be a non-empty sequence of EstimationSetup")
+    first = setups[0]
+    same = ("n_steps", "sigma_unit", "u0_deg", "params")
+    if any(getattr(s, a) != getattr(first, a) for s in setups for a in same):
+        raise ValueError(f"setups must agree in {', '.join(same)}")
+    n = as_count(n_trials, "n_trials")
+    check_rng(rng)
+    one = attitude.simulate(first.n_steps, first.params, rng=np.random.default_rng(0),
+                            measurement_std=np.zeros(6))           # the truth, one trial
+    states = np.broadcast_to(one.states, (n,) + one.states.shape).copy()
+    sigma = attitude.thesis_measurement_std(first.sigma_unit)
+    base = states + sigma * rng.standard_normal(states.shape)      # as attitude.simulate
+    z_gyro = rng.standard_normal((n, first.n_steps + 1, 3))
+    z_mag = rng.standard_normal((n, first.n_steps + 1, 3))
+    u_deg = fieldmod.argument_of_latitude_deg(one.t_s, u0_deg=first.u0_deg)
+    reference = fieldmod.dipole_field(u_deg)
+    body = rotate_field(states[:1, :, :3], reference, first.params.dcm_form)
+    body = np.broadcast_to(body, (n,) + body.shape[1:])
+    out = []
+    for setup in setups:
+        measured = base.copy()
+        measured[..., :3] += z_gyro * np.radians(setup.gyro_noise_deg)
+        mag = body + np.array(setup.true_bias_G) + setup.magnetometer_std_G * z_mag
+        out.append(EstimationData(setup, one.t_s, states, measured, reference, reference, mag))
+    return out
 
 
 def _trial_angles(value: ArrayLike, name: str, data: "EstimationData") -> NDArray[np.float64]:
@@ -266,20 +316,52 @@ def _check_data(data: object) -> EstimationData:
 
 
 def body_field(data: EstimationData, angles_rad: ArrayLike, name: str,
-               reference_field_G: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+               reference_field_G: NDArray[np.float64] | None = None, *,
+               backend: str = "auto") -> NDArray[np.float64]:
     """A(angles_k) M_k for every trial over steps 1 ... n_steps, (N, n_steps, 3), G.
 
     ``angles_rad`` (N, n_steps + 1, 3) are roll, pitch, yaw in rad, checked under ``name``; M is
-    ``reference_field_G`` (default ``data.reference_field_G``).
+    ``reference_field_G`` (default ``data.reference_field_G``); ``backend`` as for
+    :func:`rotate_field`.
     """
     d = _check_data(data)
     ang = _trial_angles(angles_rad, name, d)
     M = d.reference_field_G if reference_field_G is None else reference_field_G
-    A = attitude.dcm(ang[:, 1:, 0], ang[:, 1:, 1], ang[:, 1:, 2], d.setup.params.dcm_form)
-    return np.einsum("nkij,kj->nki", A, M[1:])
+    return rotate_field(ang[:, 1:], M[1:], d.setup.params.dcm_form, backend=backend)
 
 
-def ls_bias(data: EstimationData, angles_rad: ArrayLike, reference_field_G: ArrayLike | None = None) -> NDArray[np.float64]:
+#: The components an elementary frame rotation R_axis mixes: (i, j) with, for the angle a,
+#: R v = v but v_i' = cos a v_i + sin a v_j and v_j' = cos a v_j - sin a v_i
+#: (``rotations.rotation``: R3 = [[c, s, 0], [-s, c, 0], [0, 0, 1]]).
+_MIXED = {1: (1, 2), 2: (2, 0), 3: (0, 1)}
+
+
+def rotate_field(angles_rad: NDArray[np.float64], M: NDArray[np.float64], form: str, *,
+                 backend: str = "auto") -> NDArray[np.float64]:
+    """A(angles) M, (..., K, 3), for roll, pitch, yaw ``angles_rad`` (..., K, 3), rad, and M (K, 3).
+
+    The same as ``einsum("...kij,kj->...ki", attitude.dcm(roll, pitch, yaw, form), M)`` to
+    rounding, without building the matrices: the rotations of ``DCM_FORMS[form]`` turn M one
+    after another, last first, two components each. ``backend`` as for
+    :func:`magcal_lite.ekf.run_filter`: "auto" runs a compiled kernel for (N, K, 3) angles where
+    numba is installed (equal to this code to rounding), "numpy" the code below.
+    """
+    _kernels.check_backend(backend)
+    if backend != "numpy" and angles_rad.ndim == 3:
+        compiled = _kernels.body_field(angles_rad, M, form, backend=backend)
+        if compiled is not None:
+            return compiled
+    v = [np.broadcast_to(M[:, c], angles_rad.shape[:-1]) for c in range(3)]
+    for axis, index in reversed(attitude.DCM_FORMS[form]):
+        i, j = _MIXED[axis]
+        a = angles_rad[..., index]
+        c, s = np.cos(a), np.sin(a)
+        v[i], v[j] = c * v[i] + s * v[j], c * v[j] - s * v[i]
+    return np.stack(v, axis=-1)
+
+
+def ls_bias(data: EstimationData, angles_rad: ArrayLike, reference_field_G: ArrayLike | None = None, *,
+            backend: str = "auto") -> NDArray[np.float64]:
     """Eq. 5.4 for every trial, with the attitude from some source, over steps 1 ... n_steps.
 
     Parameters
@@ -289,6 +371,9 @@ def ls_bias(data: EstimationData, angles_rad: ArrayLike, reference_field_G: Arra
         Roll, pitch, yaw used to build A_k, rad.
     reference_field_G : array_like, shape (n_steps + 1, 3), optional
         The reference field M_k (default ``data.reference_field_G``).
+    backend : {"auto", "numba", "numpy"}
+        "auto": the field and the mean in one compiled pass where numba is installed (equal to
+        the NumPy code to rounding); "numpy": the code below.
 
     Returns
     -------
@@ -299,7 +384,13 @@ def ls_bias(data: EstimationData, angles_rad: ArrayLike, reference_field_G: Arra
     M = d.reference_field_G if reference_field_G is None else as_float_array(reference_field_G, "reference_field_G")
     if M.shape != d.reference_field_G.shape:
         raise ValueError(f"reference_field_G must have shape {d.reference_field_G.shape}; got {M.shape}")
-    residual = d.magnetometer_G[:, 1:] - body_field(d, angles_rad, "angles_rad", M)
+    if _kernels.check_backend(backend) != "numpy":
+        ang = _trial_angles(angles_rad, "angles_rad", d)
+        compiled = _kernels.body_field(ang[:, 1:], M[1:], d.setup.params.dcm_form, d.magnetometer_G[:, 1:],
+                                        backend)
+        if compiled is not None:
+            return compiled
+    residual = d.magnetometer_G[:, 1:] - body_field(d, angles_rad, "angles_rad", M, backend="numpy")
     # Eq. 5.4 is the mean residual: lsq.estimate_bias with A = I and M = 0 on the residuals.
     n = residual.shape[1]
     eye = np.broadcast_to(np.eye(3), (n, 3, 3))
