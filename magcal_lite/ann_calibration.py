@@ -1,6 +1,7 @@
 r"""The thesis's ANN heading calibration (§5.1, Table 5.1, Figs 5.1-5.4), rebuilt.
 
-Defined in the chapter "Neural networks and the ANN heading calibration" (``book/ann.md``).
+Defined in the chapter "Neural networks and the ANN heading calibration" (its pages
+``book/ann_heading.md`` and ``book/ann_table_5_1.md``).
 
 One trial, as the book reads the thesis (its reasons are in the chapter):
 
@@ -35,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import ann, heading
 from magcal_lite import field as fieldmodel
+from magcal_lite.affine import affine_lstsq, apply_affine
 from magcal_lite._validation import as_count, as_float_array, as_scalar, check_choice, check_rng, rng_keyword
 from magcal_lite.constants import ANN_EXAMPLE, ANN_HIDDEN_NEURONS, ANN_NOISE_FRACTION_X, ANN_SCALE_RANGE, thesis_tables
 from magcal_lite.rotations import rotation
@@ -330,62 +332,6 @@ def make_heading_data(
     return HeadingData(
         alpha, np.stack([mxh, myh], -1), np.stack([x, y], -1), np.stack([xm, ym], -1)
     )
-
-
-def affine_lstsq(
-    inputs: ArrayLike, targets: ArrayLike
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Least-squares affine map ``targets ~ inputs @ A + c``, batched over leading
-    axes.
-
-    Each fit is solved by ``numpy.linalg.lstsq`` on the design matrix ``[inputs, 1]``
-    (an orthogonal factorisation), never by forming the normal equations, whose
-    condition number is the square of the design's (see the least-squares chapter).
-
-    Parameters
-    ----------
-    inputs : array_like, shape (..., n, d_in)
-    targets : array_like, shape (..., n, d_out)
-
-    Returns
-    -------
-    (A, c) : shapes (..., d_in, d_out) and (..., d_out)
-
-    Raises
-    ------
-    ValueError
-        If the shapes do not match, or if a fit is not determined (fewer than
-        ``d_in + 1`` samples, or inputs that lie on a line or a point, so that
-        ``[inputs, 1]`` has rank below ``d_in + 1``).
-    """
-    x, t = as_float_array(inputs, "inputs"), as_float_array(targets, "targets")
-    if x.ndim < 2 or t.ndim != x.ndim or x.shape[:-1] != t.shape[:-1]:
-        raise ValueError(
-            f"inputs {x.shape} and targets {t.shape} must be (..., n, d) with the "
-            "same n"
-        )
-    n, d_in, d_out = x.shape[-2], x.shape[-1], t.shape[-1]
-    batch = x.shape[:-2]
-    design = np.concatenate([x, np.ones(x.shape[:-1] + (1,))], axis=-1).reshape(
-        -1, n, d_in + 1
-    )
-    rhs = t.reshape(-1, n, d_out)
-    coef = np.empty((design.shape[0], d_in + 1, d_out))
-    for k in range(design.shape[0]):
-        coef[k], _, rank, _ = np.linalg.lstsq(design[k], rhs[k], rcond=None)
-        if rank < d_in + 1:
-            raise ValueError(
-                f"the affine fit is not determined: [inputs, 1] of fit {k} has rank "
-                f"{rank}, needs {d_in + 1} "
-                f"(at least {d_in + 1} samples that do not lie on a line)"
-            )
-    coef = coef.reshape(batch + (d_in + 1, d_out))
-    return coef[..., :-1, :], coef[..., -1, :]
-
-
-def apply_affine(inputs: ArrayLike, a: ArrayLike, c: ArrayLike) -> NDArray[np.float64]:
-    """``inputs @ a + c`` (batched as :func:`affine_lstsq` returns them)."""
-    return as_float_array(inputs, "inputs") @ as_float_array(a, "a") + as_float_array(c, "c")[..., None, :]
 
 
 @rng_keyword(1)

@@ -1,6 +1,7 @@
 r"""The thesis's attitude model of an Earth-pointing satellite (eq. 5.1), its Jacobian and its DCM.
 
-Defined in the chapter "Satellite attitude and the extended Kalman filter" (``book/ekf.md``).
+Defined in the chapter "Satellite attitude and the extended Kalman filter" (its page
+``book/ekf_model.md``).
 
 The state is :math:`x = [\phi, \theta, \psi, \omega_x, \omega_y, \omega_z]`: roll, pitch and yaw
 of the body relative to the orbit frame (rad), and the body's inertial angular rate in body axes
@@ -167,7 +168,7 @@ def derivative(x: ArrayLike, params: AttitudeParams) -> NDArray[np.float64]:
 
 
 def _derivative(x: NDArray[np.float64], p: AttitudeParams) -> NDArray[np.float64]:
-    """:func:`derivative` without the input checks (for callers that have made them)."""
+    """:func:`derivative` without the input checks (for callers that made them)."""
     phi, psi = x[..., 0], x[..., 2]
     wx, wy, wz = x[..., 3], x[..., 4], x[..., 5]
     jx, jy, jz = p.inertia_kg_m2

@@ -90,7 +90,7 @@ EQUATIONS: tuple[Equation, ...] = (
     Equation("4.15", "measurement update of the estimate", (f"{_K}.KalmanFilter.update",), "alg-kalman"),
     Equation("4.16", "covariance update for any gain (Joseph form)", (f"{_K}.joseph_update",), "eq-joseph"),
     Equation("4.17-4.18", "gain that minimises the trace of the covariance", (f"{_K}.kalman_gain",), "eq-kalman-gain"),
-    Equation("4.19-4.20", "limits of the gain: R -> 0 and P- -> 0", (), "thm-kalman-gain",
+    Equation("4.19-4.20", "limits of the gain: R → 0 and P⁻ → 0", (), "sec-kalman-gain-limits",
              "limits of eq. 4.18, shown numerically on its page"),
     Equation("4.21-4.22", "prediction of the estimate and its covariance", (f"{_K}.KalmanFilter.predict",), "alg-kalman"),
     Equation("4.23-4.24", "gain and update of the cycle", (f"{_K}.KalmanFilter.update",), "alg-kalman"),

@@ -1,6 +1,7 @@
 r"""Calibration without attitude, complete: the bias and the symmetric correction D, and the ellipsoid fit.
 
-Defined in the chapter "Least squares, the bias estimate and its limit" (``book/least_squares.md``),
+Defined in the chapter "Least squares, the bias estimate and its limit" (its page
+``book/least_squares_full_calibration.md``),
 beyond the thesis, after Alonso & Shuster and Crassidis et al. (the complete calibration) and
 Li & Griffiths (the ellipsoid fit):
 

@@ -1,6 +1,7 @@
 r"""MATLAB's default uniform random stream, reproduced: Mersenne Twister MT19937 seeded 5489.
 
-Defined in the chapter "Neural networks and the ANN heading calibration" (``book/ann.md``), where
+Defined in the chapter "Neural networks and the ANN heading calibration" (its page
+``book/ann_table_5_1.md``), where
 it shows that the parameters of the thesis's Table 5.1 are draws of this stream.
 
 From MATLAB 7.4 (R2007a) on, a fresh MATLAB session's ``rand`` is MT19937 with seed 5489, and

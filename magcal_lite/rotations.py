@@ -129,10 +129,11 @@ def dcm(
     return _dcm(_angles(roll_rad, pitch_rad, yaw_rad), form)
 
 
-def _dcm(angles: Sequence[Any], form: str, rotate: Callable[[int, Any], Any] | None = None) -> Any:
-    """``dcm`` from checked, broadcast angles (roll, pitch, yaw): the product of the rotations of
-    ``DCM_FORMS[form]``, left to right, each ``rotate(axis, angle)`` (NumPy's by default; the
-    torch twin of the attitude model passes its own)."""
+def _dcm(angles: Sequence[Any], form: str,
+         rotate: Callable[[int, Any], Any] | None = None) -> Any:
+    """``dcm`` from checked, broadcast angles (roll, pitch, yaw): the product of the
+    rotations of ``DCM_FORMS[form]``, left to right, each ``rotate(axis, angle)``
+    (NumPy's by default; the torch twin of the attitude model passes its own)."""
     rotate = _rotation if rotate is None else rotate
     out = None
     for axis, index in DCM_FORMS[form]:

@@ -1,6 +1,7 @@
 r"""Calibration without attitude: the bias from field magnitudes, and the damped Gauss-Newton solver.
 
-Defined in the chapter "Least squares, the bias estimate and its limit" (``book/least_squares.md``),
+Defined in the chapter "Least squares, the bias estimate and its limit" (its page
+``book/least_squares_attitude_free.md``),
 beyond the thesis, after Alonso & Shuster (TWOSTEP, and the centred estimator):
 
 * :func:`centred_bias` -- the linear, centred estimator from ``|m - b|^2 = |H|^2``, plain or

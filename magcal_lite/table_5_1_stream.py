@@ -1,6 +1,7 @@
 r"""Where the numbers of the thesis's Table 5.1 come from: MATLAB's default random stream.
 
-Defined in the chapter "Neural networks and the ANN heading calibration" (``book/ann.md``).
+Defined in the chapter "Neural networks and the ANN heading calibration" (its page
+``book/ann_table_5_1.md``).
 
 The bias and scale-factor columns of Table 5.1 are draws ``r`` of MATLAB's default ``rand``
 stream (:class:`magcal_lite.matlab_random.MatlabRandom`, MT19937 seeded 5489), mapped by

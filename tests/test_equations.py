@@ -65,6 +65,35 @@ def test_each_place_named_is_a_label_of_the_book_and_linked_by_its_kind():
     assert equations.reference("ch-ekf") == "{ref}`ch-ekf`"
 
 
+NEAR = 600  # characters around a labelled equation (or the whole labelled directive)
+
+
+def _near_label(label: str) -> str:
+    """The book's text around ``label``: a ``$$`` block from its opening line, a ``(label)=``
+    target, or a directive's ``:label:`` to the end of the directive, widened by NEAR."""
+    for page in sorted((ROOT / "book").glob("*.md")):
+        text = page.read_text()
+        if m := re.search(rf"^\$\$ *\({re.escape(label)}\)\s*$", text, re.M):
+            start = text.rfind("\n$$\n", 0, m.start())
+            return text[max(0, start - NEAR): m.end() + NEAR]
+        if m := re.search(rf"^\({re.escape(label)}\)=\s*$", text, re.M):
+            return text[max(0, m.start() - NEAR): m.end() + NEAR]
+        if m := re.search(rf"^:label: *{re.escape(label)}\s*$", text, re.M):
+            fence = text.rfind("\n```{", 0, m.start())
+            end = text.find("\n```\n", m.end())
+            return text[max(0, fence - NEAR): end + NEAR]
+    raise AssertionError(f"no label {label!r} in book/")
+
+
+@pytest.mark.parametrize("eq", EQUATIONS, ids=[eq.numbers for eq in EQUATIONS])
+def test_the_place_named_for_an_equation_names_its_thesis_number(eq):
+    """Where the registry says an equation is derived, the book names its thesis number nearby:
+    a label pointed at another equation's derivation fails here."""
+    near = _near_label(eq.derived_at)
+    named = [n for n in expand(eq.numbers) if re.search(rf"(?<![\d.]){re.escape(n)}(?!\d)", near)]
+    assert named, f"eq. {eq.numbers}: the text around {eq.derived_at!r} never names it"
+
+
 def test_the_page_draws_its_table_from_the_registry_in_a_cell_whose_input_is_hidden():
     page = ROOT / "book" / "equations.md"
     cells = [c for c in jupytext.read(page).cells if c.cell_type == "code"]
