@@ -32,7 +32,8 @@ prerequisites:
 	@bash tools/prerequisites.sh
 
 # A clean _build every time, so that every page is executed. The pages run first, one kernel per
-# core (tools/execute_pages.py), into the jupyter-cache the build then reads its outputs from.
+# core, each kernel reset between its pages (tools/execute_pages.py), into the jupyter-cache the
+# build then reads its outputs from.
 book: venv
 	rm -rf _build
 	$(PY) tools/execute_pages.py

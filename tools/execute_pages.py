@@ -9,11 +9,17 @@ the working directory), and stores each executed notebook in the build's jupyter
 outputs instead of running it again. A page that fails here is not stored: the build runs it
 again and reports its error in the usual way.
 
+Each kernel runs its share of the pages one after another (the next largest page as soon as it is
+free), its namespace reset and its figures closed between pages (``RESET``), so that a page finds
+the modules already imported but nothing of the page before; ``--fresh-kernels`` starts a new
+kernel for every page instead, as nbval does (the outputs are the same: ``--compare`` checks it).
+
 ``make test`` runs every page once under nbval as well; there ``tools/nbval_executed.py`` keeps the
 outputs of nbval's run, and ``--executed DIR`` stores those in the cache instead of executing the
 pages a second time (a page is taken from there only if its code cells are the page's, in order).
 
-Usage: ``python tools/execute_pages.py [--jobs N] [--cache PATH] [--executed DIR] [PAGE.md ...]``
+Usage: ``python tools/execute_pages.py [--jobs N] [--cache PATH] [--executed DIR] [--fresh-kernels]
+[PAGE.md ...]``
 (default: every page of ``_toc.yml`` that is a notebook, ``os.cpu_count()`` kernels,
 ``_build/.jupyter_cache``).
 """
@@ -24,7 +30,9 @@ import argparse
 import concurrent.futures
 import os
 import pathlib
+import queue
 import sys
+import threading
 import time
 
 import nbformat
@@ -32,6 +40,8 @@ import yaml
 from jupyter_cache import get_cache
 from jupyter_cache.base import CacheBundleIn
 from jupyter_cache.executors.utils import single_nb_execution
+from jupyter_client.manager import KernelManager
+from nbclient import NotebookClient
 from myst_nb.core.read import is_myst_markdown_notebook, read_myst_markdown_notebook
 from myst_parser.config.main import MdParserConfig
 
@@ -87,6 +97,60 @@ def execute_page(path: str, timeout: int) -> tuple[str, str | None, str | None, 
     return path, nbformat.writes(nb), None, result.time
 
 
+# Run in a kernel between two pages: the previous page's names, figures and output history go.
+RESET = """get_ipython().run_line_magic("reset", "-f")
+import matplotlib.pyplot
+matplotlib.pyplot.close("all")
+del matplotlib"""
+
+
+def execute_in(km: KernelManager, path: str, timeout: int) -> tuple[str, str | None, str | None, float]:
+    """Execute one page in the running kernel of ``km``, after RESET; as :func:`execute_page`."""
+    nb = read_page(pathlib.Path(path))
+    nb.cells.insert(0, nbformat.v4.new_code_cell(RESET))
+    start = time.perf_counter()
+    client = NotebookClient(nb, km=km, timeout=timeout, allow_errors=False,
+                            resources={"metadata": {"path": str(pathlib.Path(path).parent)}})
+    try:
+        client.execute()
+    except Exception as exc:  # a failing cell, a timeout, a dead kernel: the build reports it
+        return path, None, f"{type(exc).__name__}: {exc}", time.perf_counter() - start
+    finally:
+        if client.kc is not None:
+            client.kc.stop_channels()
+    del nb.cells[0]
+    return path, nbformat.writes(nb), None, time.perf_counter() - start
+
+
+def run_reusing_kernels(pages: list[pathlib.Path], jobs: int, timeout: int, report) -> None:
+    """Execute ``pages`` on ``jobs`` kernels, each taking the next page when it is free."""
+    todo: queue.Queue[pathlib.Path] = queue.Queue()
+    for page in pages:
+        todo.put(page)
+
+    def lane() -> None:
+        km = KernelManager(kernel_name="python3")
+        km.start_kernel(cwd=str(ROOT / "book"))
+        try:
+            while True:
+                try:
+                    page = todo.get_nowait()
+                except queue.Empty:
+                    return
+                result = execute_in(km, str(page), timeout)
+                report(*result)
+                if result[1] is None and not km.is_alive():
+                    km.start_kernel(cwd=str(ROOT / "book"))
+        finally:
+            km.shutdown_kernel(now=True)
+
+    threads = [threading.Thread(target=lane) for _ in range(min(jobs, len(pages)))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+
+
 def outputs_from(executed: pathlib.Path, page: pathlib.Path) -> nbformat.NotebookNode | None:
     """The page as myst-nb reads it, with the outputs of an executed copy of its notebook, or None
     when there is no copy or its code cells are not the page's (the same sources, in order)."""
@@ -119,6 +183,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="the build's jupyter-cache folder (default _build/.jupyter_cache)")
     parser.add_argument("--executed", type=pathlib.Path, default=None,
                         help="a folder of notebooks already executed (nbval's run): their outputs are used")
+    parser.add_argument("--fresh-kernels", action="store_true",
+                        help="a new kernel for every page (default: one kernel per job, reset between pages)")
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error(f"--jobs must be at least 1, got {args.jobs}")
@@ -146,20 +212,32 @@ def main(argv: list[str] | None = None) -> int:
         pages_to_run = remaining
     else:
         pages_to_run = pages
-    with concurrent.futures.ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        jobs = [pool.submit(execute_page, str(p), timeout) for p in pages_to_run]
-        for job in concurrent.futures.as_completed(jobs):
-            path, text, error, seconds = job.result()
-            name = pathlib.Path(path).relative_to(ROOT)
+    lock = threading.Lock()
+    done: list[tuple[str, str, float]] = []  # stored by this thread once the kernels are done
+
+    def report(path: str, text: str | None, error: str | None, seconds: float) -> None:
+        name = pathlib.Path(path).relative_to(ROOT)
+        with lock:
             if text is None:
                 failed.append(name)
                 print(f"execute_pages: {name} failed after {seconds:.1f} s (the build runs it again"
                       f" and reports the error):\n{error}", file=sys.stderr)
-                continue
-            _store(cache, path, nbformat.reads(text, as_version=4), seconds)
-            print(f"execute_pages: {name} in {seconds:.1f} s")
+                return
+            done.append((path, text, seconds))
+            print(f"execute_pages: {name} in {seconds:.1f} s", flush=True)
+
+    if args.fresh_kernels:
+        with concurrent.futures.ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            jobs = [pool.submit(execute_page, str(p), timeout) for p in pages_to_run]
+            for job in concurrent.futures.as_completed(jobs):
+                report(*job.result())
+    elif pages_to_run:
+        run_reusing_kernels(pages_to_run, args.jobs, timeout, report)
+    for path, text, seconds in done:
+        _store(cache, path, nbformat.reads(text, as_version=4), seconds)
     print(f"execute_pages: {len(pages_to_run) - len(failed)} of {len(pages_to_run)} pages executed in"
-          f" {time.perf_counter() - start:.1f} s with {args.jobs} kernels")
+          f" {time.perf_counter() - start:.1f} s with {args.jobs} kernels"
+          f"{' (a new one per page)' if args.fresh_kernels else ''}")
     return 0
 
 

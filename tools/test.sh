@@ -40,7 +40,7 @@ DOCTESTS=(--doctest-modules magcal_lite)
 SINGLE_DONE="$LOGS/single.status"
 
 exec 3>&1                      # the terminal: each lane's steps are announced there as they end
-say() { echo "make test [$((SECONDS - start)) s] $*" >&3; }
+say() { echo "make $MODE [$((SECONDS - start)) s] $*" >&3; }
 
 run_pytest() {  # pytest with 5 ("no tests") turned into 1
     local rc=0
