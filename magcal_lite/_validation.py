@@ -54,8 +54,9 @@ def as_matrix(value: ArrayLike, name: str, shape: tuple[int, int] = (3, 3)) -> N
     return arr
 
 
-def as_scalar(value: object, name: str, *, positive: bool = False) -> float:
-    """Return ``value`` as a finite float (strictly positive with ``positive``)."""
+def as_scalar(value: object, name: str, *, positive: bool = False, nonnegative: bool = False) -> float:
+    """Return ``value`` as a finite float (strictly positive with ``positive``, >= 0 with
+    ``nonnegative``: a standard deviation or a variance that may be zero)."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise TypeError(f"{name} must be a real number; got {type(value).__name__}")
     out = float(value)
@@ -63,6 +64,8 @@ def as_scalar(value: object, name: str, *, positive: bool = False) -> float:
         raise ValueError(f"{name} must be finite; got {out}")
     if positive and out <= 0:
         raise ValueError(f"{name} must be positive; got {out}")
+    if nonnegative and out < 0:
+        raise ValueError(f"{name} must be >= 0; got {out}")
     return out
 
 
@@ -141,18 +144,46 @@ def as_square_matrix(value: ArrayLike, name: str, size: int | None = None) -> ND
 
 
 def as_covariance(value: ArrayLike, name: str, size: int | None = None, *, definite: bool) -> NDArray[np.float64]:
-    """Return ``value`` as a symmetric positive definite (or semi-definite) matrix.
-
-    Symmetry is required to 1e-12 of the largest entry; semi-definiteness allows eigenvalues down
-    to -1e-12 of that scale (rounding).
-    """
+    """Return ``value`` as a symmetric positive definite (or semi-definite) matrix, by the rule of
+    :func:`check_covariances`."""
     arr = as_square_matrix(value, name, size)
-    scale = max(float(np.abs(arr).max()), np.finfo(float).tiny)
-    if np.abs(arr - arr.T).max() > 1e-12 * scale:
-        raise ValueError(f"{name} must be symmetric; max |{name} - {name}^T| = {np.abs(arr - arr.T).max():.3g}")
-    eig = np.linalg.eigvalsh(arr)
-    if definite and eig.min() <= 0:
-        raise ValueError(f"{name} must be positive definite; its smallest eigenvalue is {eig.min():.3g}")
-    if not definite and eig.min() < -1e-12 * scale:
-        raise ValueError(f"{name} must be positive semi-definite; its smallest eigenvalue is {eig.min():.3g}")
+    check_covariances(arr, name, definite=definite)
     return arr
+
+
+def check_covariances(arr: NDArray[np.float64], name: str, *, definite: bool, light: bool = False) -> None:
+    """Raise a ValueError unless every matrix of ``arr`` (..., n, n) is a covariance.
+
+    Symmetry is required to 1e-12 of each matrix's largest entry. Positive definite
+    (``definite``): every eigenvalue > 0; positive semi-definite: eigenvalues down to -1e-12
+    of that scale (rounding). With ``light`` no eigenvalue is computed, only what a
+    semi-definite matrix must satisfy at O(n^2) cost: diagonal >= 0 and every 2x2 principal
+    minor >= 0 (|P_ij| <= sqrt(P_ii P_jj), to the same 1e-12). A matrix of a stack is named
+    by its index, ``P[2]``.
+    """
+    scale = np.maximum(np.abs(arr).max(axis=(-1, -2), initial=0.0), np.finfo(float).tiny)
+    tol = 1e-12 * scale
+
+    def fail(bad: NDArray[np.bool_], text: str, values: NDArray[np.float64]) -> None:
+        if bad.any():
+            k = tuple(int(i) for i in np.argwhere(bad)[0])
+            where = f"{name}[{', '.join(map(str, k))}]" if k else name
+            raise ValueError(text.format(where=where, value=float(values[k])))
+
+    asym = np.abs(arr - np.swapaxes(arr, -1, -2)).max(axis=(-1, -2), initial=0.0)
+    fail(asym > tol, f"{{where}} must be symmetric; max |{name} - {name}^T| = {{value:.3g}}", asym)
+    if light:
+        d = np.diagonal(arr, axis1=-2, axis2=-1)
+        fail((d < 0).any(axis=-1), "{where} must be positive semi-definite; its smallest diagonal"
+             " entry (a variance) is {value:.3g}", d.min(axis=-1, initial=np.inf))
+        excess = np.abs(arr) - np.sqrt(np.maximum(d[..., :, None] * d[..., None, :], 0.0))
+        fail((excess > tol[..., None, None]).any(axis=(-1, -2)), "{where} must be positive"
+             " semi-definite; an off-diagonal entry exceeds sqrt(P_ii P_jj) by {value:.3g}",
+             excess.max(axis=(-1, -2), initial=-np.inf))
+        return
+    low = np.linalg.eigvalsh(arr).min(axis=-1, initial=np.inf)
+    if definite:
+        fail((low <= 0) & (low >= -tol), "{where} must be positive definite; it is singular"
+             " (smallest eigenvalue {value:.3g})", low)
+        fail(low <= 0, "{where} must be positive definite; its smallest eigenvalue is {value:.3g}", low)
+    fail(low < -tol, "{where} must be positive semi-definite; its smallest eigenvalue is {value:.3g}", low)

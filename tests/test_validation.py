@@ -104,6 +104,38 @@ def test_as_scalar_positive(value):
     assert as_scalar(1e-300, "sc", positive=True) == 1e-300
 
 
+@pytest.mark.parametrize("value", [-1e-300, -5])
+def test_as_scalar_nonnegative_allows_zero(value):
+    with pytest.raises(ValueError, match="sd must be >= 0"):
+        as_scalar(value, "sd", nonnegative=True)
+    assert as_scalar(0, "sd", nonnegative=True) == 0.0
+
+
+# --- check_covariances ---------------------------------------------------------------------------
+
+SPD, PSD = np.array([[2.0, 1.0], [1.0, 2.0]]), np.array([[1.0, 1.0], [1.0, 1.0]])
+
+
+@pytest.mark.parametrize("arr, definite, light, match", [
+    (np.stack([SPD, SPD, -SPD]), False, False, r"C\[2\] must be positive semi-definite"),
+    (np.stack([[SPD, SPD], [SPD, SPD.T + [[0, 1], [0, 0]]]]), False, False, r"C\[1, 1\] must be symmetric"),
+    (PSD, True, False, "C must be positive definite; it is singular"),
+    (np.diag([1.0, -1.0]), True, False, "C must be positive definite; its smallest eigenvalue is -1"),
+    (np.diag([1.0, -1.0]), False, True, "smallest diagonal entry"),
+    (np.array([[1.0, 2.0], [2.0, 1.0]]), False, True, r"exceeds sqrt\(P_ii P_jj\) by 1"),
+])
+def test_check_covariances_names_the_matrix_at_fault(arr, definite, light, match):
+    with pytest.raises(ValueError, match=match):
+        _validation.check_covariances(arr, "C", definite=definite, light=light)
+
+
+def test_check_covariances_passes_covariances_and_rounding():
+    stack = np.stack([SPD, PSD, 1e-30 * SPD])
+    _validation.check_covariances(stack, "C", definite=False)
+    _validation.check_covariances(stack, "C", definite=False, light=True)
+    _validation.check_covariances(SPD + [[0.0, 1e-15], [0.0, 0.0]], "C", definite=True)   # rounding
+
+
 # --- check_choice -------------------------------------------------------------------------------
 
 def test_check_choice_returns_valid_value():
