@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite._validation import as_count, as_float_array, as_scalar
+from magcal_lite._validation import as_count, as_float_array, as_scalar, check_covariances
 
 __all__ = ["quadratic_form", "nees", "nis", "ChiSquareBounds", "chi2_mean_bounds", "nees_bounds", "nis_bounds"]
 
@@ -22,6 +22,17 @@ __all__ = ["quadratic_form", "nees", "nis", "ChiSquareBounds", "chi2_mean_bounds
 def quadratic_form(e: NDArray[np.float64], C: NDArray[np.float64]) -> NDArray[np.float64]:
     """e^T C^-1 e over any leading axes (no checks: the filters' runs call it on their own arrays)."""
     return np.einsum("...i,...i->...", e, np.linalg.solve(C, e[..., None])[..., 0])
+
+
+def _checked_form(e: NDArray[np.float64], C: NDArray[np.float64], name: str,
+                  given: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`quadratic_form` of ``C``, broadcast from ``given``, each matrix of which must be a
+    symmetric positive definite covariance."""
+    check_covariances(given, name, definite=True)
+    try:
+        return quadratic_form(e, C)
+    except np.linalg.LinAlgError:
+        raise ValueError(f"{name} is singular: a covariance here must be positive definite") from None
 
 
 def nees(x_true: ArrayLike, x_est: ArrayLike, P: ArrayLike) -> NDArray[np.float64]:
@@ -34,7 +45,8 @@ def nees(x_true: ArrayLike, x_est: ArrayLike, P: ArrayLike) -> NDArray[np.float6
     x_true, x_est : array_like, shape (..., n)
         True states and estimates (they broadcast).
     P : array_like, shape (..., n, n)
-        The estimates' covariances.
+        The estimates' covariances, each symmetric positive definite (a singular or
+        indefinite one is an error).
     """
     xt = as_float_array(x_true, "x_true")
     xe = as_float_array(x_est, "x_est")
@@ -48,7 +60,7 @@ def nees(x_true: ArrayLike, x_est: ArrayLike, P: ArrayLike) -> NDArray[np.float6
         e = np.broadcast_to(xt - xe, np.broadcast_shapes((xt - xe).shape, C.shape[:-1]))
     except ValueError:
         raise ValueError(f"x_true {xt.shape}, x_est {xe.shape} and P {C.shape} do not broadcast") from None
-    return quadratic_form(e, np.broadcast_to(C, e.shape + (n,)))
+    return _checked_form(e, np.broadcast_to(C, e.shape + (n,)), "P", C)
 
 
 def nis(y: ArrayLike, S: ArrayLike, *, allow_nan: bool = False) -> NDArray[np.float64]:
@@ -56,6 +68,7 @@ def nis(y: ArrayLike, S: ArrayLike, *, allow_nan: bool = False) -> NDArray[np.fl
 
     Chi-square with m degrees of freedom (mean m) when the filter's model is right. With
     ``allow_nan``, a NaN innovation (a skipped update) gives NaN; otherwise NaN is an error.
+    Each S must be symmetric positive definite (a singular or indefinite one is an error).
     """
     yy = as_float_array(y, "y", allow_nan=allow_nan)
     SS = as_float_array(S, "S", allow_nan=allow_nan)
@@ -72,7 +85,7 @@ def nis(y: ArrayLike, S: ArrayLike, *, allow_nan: bool = False) -> NDArray[np.fl
     SS = np.broadcast_to(SS, shape + (m,))
     bad = np.isnan(yy).any(axis=-1) | np.isnan(SS).any(axis=(-1, -2))
     safe_S = np.where(bad[..., None, None], np.eye(m), SS)
-    out = quadratic_form(np.where(bad[..., None], 0.0, yy), safe_S)
+    out = _checked_form(np.where(bad[..., None], 0.0, yy), safe_S, "S", safe_S)
     return np.where(bad, np.nan, out)
 
 

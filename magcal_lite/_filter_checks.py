@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from magcal_lite._validation import as_covariance, as_float_array, as_square_matrix
+from magcal_lite._validation import as_covariance, as_float_array, as_square_matrix, check_covariances
 
 Function = Callable[[NDArray[np.float64]], ArrayLike]
 
@@ -127,6 +127,14 @@ def check_run_inputs(measurements: ArrayLike, truth: ArrayLike | None, measureme
     if measurement_model is not None and not callable(measurement_model):
         raise TypeError(f"measurement_model must be a function of the step k returning {returns}")
     return z, truth
+
+
+def step_covariance(P: NDArray[np.float64], name: str = "P") -> NDArray[np.float64]:
+    """``P`` (..., n, n), given to a plain filter step, checked lightly (it runs every step):
+    symmetric, diagonal >= 0 and every 2x2 principal minor >= 0 (:func:`check_covariances`
+    with ``light``), without the eigenvalues of the filters' check of P0."""
+    check_covariances(P, name, definite=False, light=True)
+    return P
 
 
 class FilterObject:

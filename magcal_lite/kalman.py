@@ -44,28 +44,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite import _kernels
 from magcal_lite._consistency import ChiSquareBounds, chi2_mean_bounds, nees, nees_bounds, nis, nis_bounds
-from magcal_lite._filter_checks import FilterObject, LinearModel, control_term, linear_model, observation_matrix, vector
+from magcal_lite._filter_checks import (FilterObject, LinearModel, control_term, linear_model, observation_matrix,
+                                         step_covariance, vector)
 from magcal_lite._history import FilterRun
-from magcal_lite._validation import as_covariance, as_float_array, as_square_matrix
+from magcal_lite._validation import as_count, as_covariance, as_float_array, as_square_matrix
 
 __all__ = [
-    "predict",
-    "update",
-    "Update",
-    "KalmanFilter",
-    "FilterRun",
-    "run_filter",
-    "run_filter_batch",
-    "kalman_gain",
-    "joseph_update",
-    "short_form_update",
-    "initial_covariance",
-    "nees",
-    "nis",
-    "ChiSquareBounds",
-    "chi2_mean_bounds",
-    "nees_bounds",
-    "nis_bounds",
+    "predict", "update", "Update", "KalmanFilter", "FilterRun", "run_filter", "run_filter_batch",
+    "kalman_gain", "joseph_update", "short_form_update", "initial_covariance",
+    "nees", "nis", "ChiSquareBounds", "chi2_mean_bounds", "nees_bounds", "nis_bounds",
 ]
 
 
@@ -78,7 +65,8 @@ def _t(a: NDArray[np.float64]) -> NDArray[np.float64]:
 def kalman_gain(P_prior: ArrayLike, H: ArrayLike, R: ArrayLike) -> NDArray[np.float64]:
     """The optimal gain K = P- H^T (H P- H^T + R)^-1, eq. 4.18 / 4.23 (from d tr(P)/dK = 0, eq. 4.17).
 
-    Broadcasts over leading dimensions; solves a linear system rather than inverting S.
+    Broadcasts over leading dimensions; solves a linear system rather than inverting S (a
+    singular S is a ValueError).
     """
     P = as_float_array(P_prior, "P_prior")
     H = as_float_array(H, "H")
@@ -86,7 +74,11 @@ def kalman_gain(P_prior: ArrayLike, H: ArrayLike, R: ArrayLike) -> NDArray[np.fl
     if P.ndim < 2 or H.ndim < 2 or R.ndim < 2 or H.shape[-1] != P.shape[-1] or R.shape[-1] != H.shape[-2]:
         raise ValueError(f"P_prior {P.shape}, H {H.shape} and R {R.shape} do not chain: need (n, n), (m, n), (m, m)")
     S = H @ P @ _t(H) + R
-    return _t(np.linalg.solve(S, H @ P))         # K^T = S^-1 H P (S and P symmetric)
+    try:
+        return _t(np.linalg.solve(S, H @ P))         # K^T = S^-1 H P (S and P symmetric)
+    except np.linalg.LinAlgError:
+        raise ValueError("S = H P_prior H^T + R is singular (no gain exists): P_prior must be positive"
+                         " semi-definite and R positive definite") from None
 
 
 def _gain_arrays(P_prior: ArrayLike, K: ArrayLike, H: ArrayLike, *rest: ArrayLike) -> list[NDArray[np.float64]]:
@@ -214,7 +206,7 @@ def _stack(x: ArrayLike, P: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.
     if x.ndim == 0 or P.shape[-2:] != (x.shape[-1],) * 2 or P.shape[:-2] != x.shape[:-1]:
         raise ValueError(f"x and P must have shapes (..., n) and (..., n, n) with the same leading axes;"
                          f" got {x.shape} and {P.shape}")
-    return x, P
+    return x, step_covariance(P)
 
 
 def predict(x: ArrayLike, P: ArrayLike, F: ArrayLike, Q: ArrayLike,
@@ -223,7 +215,9 @@ def predict(x: ArrayLike, P: ArrayLike, F: ArrayLike, Q: ArrayLike,
 
     The plain-function form of :meth:`KalmanFilter.predict` (as filterpy's ``kalman_filter.predict``):
     ``x`` (..., n), ``P`` (..., n, n), ``F`` (n, n), ``Q`` (n, n), ``Bu`` (..., n) the control
-    term already multiplied by B. Returns ``(x-, P-)``, P- symmetrised.
+    term already multiplied by B. Returns ``(x-, P-)``, P- symmetrised. P is checked lightly, as
+    it is checked at every step: symmetric, with diagonal >= 0 and |P_ij| <= sqrt(P_ii P_jj)
+    (no eigenvalues; the filters check P0 fully, :func:`initial_covariance`).
     """
     x, P = _stack(x, P)
     n = x.shape[-1]
@@ -241,7 +235,8 @@ def update(x: ArrayLike, P: ArrayLike, z: ArrayLike, H: ArrayLike, R: ArrayLike)
 
     The plain-function form of :meth:`KalmanFilter.update` (as filterpy's ``kalman_filter.update``):
     ``x`` (..., n), ``P`` (..., n, n), ``z`` (..., m), ``H`` (m, n), ``R`` (m, m). A row of ``z``
-    holding NaN is skipped (x and P kept, y and nis NaN, K zero, ``applied`` False).
+    holding NaN is skipped (x and P kept, y and nis NaN, K zero, ``applied`` False). P is checked
+    lightly, as in :func:`predict`.
     """
     x, P = _stack(x, P)
     n = x.shape[-1]
@@ -256,7 +251,10 @@ def update(x: ArrayLike, P: ArrayLike, z: ArrayLike, H: ArrayLike, R: ArrayLike)
 
 def initial_covariance(P0: ArrayLike, n: int, n_trials: int | None = None) -> NDArray[np.float64]:
     """``P0`` checked by the rule of every filter here: symmetric positive definite, shape (n, n),
-    or, for ``n_trials`` trials, (n, n) or one per trial (n_trials, n, n). Returned as given."""
+    or, for ``n_trials`` trials, (n, n) or one per trial (n_trials, n, n). Returned as given.
+    ``n`` and ``n_trials`` (None or at least 1) are counts."""
+    n = as_count(n, "n")
+    n_trials = None if n_trials is None else as_count(n_trials, "n_trials")
     P = as_float_array(P0, "P0")
     if n_trials is not None and P.shape == (n_trials, n, n):
         for k in range(n_trials):
@@ -488,5 +486,7 @@ def run_filter(F: ArrayLike, H: ArrayLike, Q: ArrayLike, R: ArrayLike, x0: Array
             raise ValueError(f"{name} must have shape {shape}; got {arr.shape}")
         given[name] = arr
     z, x0, P0, us = given["zs"], given["x0"], given["P0"], given["us"]
+    if len(z) == 0:
+        raise ValueError(f"zs must hold at least one step; got shape {z.shape}")
     run = run_filter_batch(F, H, Q, R, x0, P0, z[None], us, B, backend=backend)
     return FilterRun(**{name: getattr(run, name)[0] for name in ("x", "P", "x_prior", "P_prior", "y", "S", "nis", "updated")})

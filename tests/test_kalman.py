@@ -15,6 +15,7 @@ from scipy.stats import chi2
 
 from magcal_lite.kalman import (
     KalmanFilter,
+    initial_covariance,
     predict,
     update,
     chi2_mean_bounds,
@@ -416,6 +417,37 @@ def test_consistency_helpers_reject_bad_input():
         nis_bounds(3, 10, 1.0)
     with pytest.raises(ValueError, match="n_meas must be a positive integer"):
         nis_bounds(True)
+
+
+I2, SINGULAR, X2, Z1, H1 = np.eye(2), np.array([[1.0, 1.0], [1.0, 1.0]]), np.zeros(2), [0.5], [[1.0, 0.0]]
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: update(X2, -5 * I2, Z1, H1, [[1.0]]), r"P must be positive semi-definite; .*diagonal"),
+    (lambda: update(X2, [[1.0, 0.5], [0.0, 1.0]], Z1, H1, [[1.0]]), "P must be symmetric"),
+    (lambda: predict(X2, -5 * I2, I2, 0 * I2), "P must be positive semi-definite"),
+    (lambda: predict(X2, [[1.0, 2.0], [2.0, 1.0]], I2, 0 * I2), r"exceeds sqrt\(P_ii P_jj\)"),
+    (lambda: predict(np.zeros((3, 2)), np.stack([I2, I2, -I2]), I2, 0 * I2), r"P\[2\] must be positive"),
+    (lambda: nis([1.0, 0.0], -I2), "S must be positive definite; its smallest eigenvalue is -1"),
+    (lambda: nees(X2, X2, -I2), "P must be positive definite"),
+    (lambda: nees(X2, [1.0, 0.0], np.diag([1.0, 0.0])), "P must be positive definite; it is singular"),
+    (lambda: nis([1.0, 2.0], SINGULAR), "S .*singular"),
+    (lambda: kalman_gain(np.diag([1.0, 0.0]), [[0.0, 1.0]], [[0.0]]), r"S = H P_prior H\^T \+ R is singular"),
+    (lambda: initial_covariance(I2, 2, n_trials=-3), "n_trials must be a positive integer; got -3"),
+    (lambda: initial_covariance(I2, 2, n_trials=0), "n_trials must be a positive integer; got 0"),
+    (lambda: initial_covariance(I2, -1), "n must be a positive integer; got -1"),
+])
+def test_plain_functions_refuse_what_is_not_a_covariance_or_a_count(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_the_light_check_of_p_accepts_what_a_filter_produces():
+    rng = np.random.default_rng(3)
+    P = np.stack([_spd(rng, 3) for _ in range(4)])
+    P[0] = np.outer([1.0, 2.0, 3.0], [1.0, 2.0, 3.0])             # semi-definite, rank 1
+    x, Pp = predict(np.zeros((4, 3)), P, np.eye(3), np.zeros((3, 3)))
+    assert np.array_equal(Pp, P) and update(x, Pp, np.ones((4, 1)), [[1.0, 0, 0]], [[1.0]]).P.shape == (4, 3, 3)
 
 
 # --- the chapter's figures ------------------------------------------------------------------------
