@@ -106,8 +106,14 @@ def model_result(value: ArrayLike, name: str, *shapes: tuple[int, ...]) -> NDArr
     """``value``, the result of the model function ``name``, as an array of one of ``shapes``."""
     arr = as_float_array(value, f"{name}(x)")
     if arr.shape not in shapes:
-        raise ValueError(f"{name}(x) must return shape {' or '.join(map(str, shapes))}; got shape {arr.shape}")
+        wanted = " or ".join(map(str, dict.fromkeys(shapes)))    # each alternative once
+        raise ValueError(f"{name}(x) must return shape {wanted}; got shape {arr.shape}")
     return arr
+
+
+def shape_text(*dims: object) -> str:
+    """A shape for a message, its named dimensions unquoted: ``(N, n_steps, 2)``."""
+    return f"({', '.join(map(str, dims))}{',' if len(dims) == 1 else ''})"
 
 
 def check_run_inputs(measurements: ArrayLike, truth: ArrayLike | None, measurement_model: object,
@@ -115,11 +121,14 @@ def check_run_inputs(measurements: ArrayLike, truth: ArrayLike | None, measureme
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
     """The inputs of a filter run (this module's and the UKF's), checked: ``measurements`` of shape
     ``lead + (n_steps, m)`` (NaN allowed: a skipped update), ``truth`` of ``lead + (n_steps + 1, n)``
-    or None, ``measurement_model`` a function of the step returning ``returns``, or None."""
+    or None, ``measurement_model`` a function of the step returning ``returns``, or None. An empty
+    run (no step) is refused, as by ``magcal_lite.kalman.run_filter``."""
     z = as_float_array(measurements, "measurements", allow_nan=True)
     if z.ndim != len(lead) + 2 or z.shape[:len(lead)] != lead or z.shape[-1] != m:
-        raise ValueError(f"measurements must have shape {lead + ('n_steps', m)}; got shape {z.shape}")
+        raise ValueError(f"measurements must have shape {shape_text(*lead, 'n_steps', m)}; got shape {z.shape}")
     n_steps = z.shape[-2]
+    if n_steps == 0:
+        raise ValueError(f"measurements must hold at least one step; got shape {z.shape}")
     if truth is not None:
         truth = as_float_array(truth, "truth")
         if truth.shape != lead + (n_steps + 1, n):
@@ -127,6 +136,18 @@ def check_run_inputs(measurements: ArrayLike, truth: ArrayLike | None, measureme
     if measurement_model is not None and not callable(measurement_model):
         raise TypeError(f"measurement_model must be a function of the step k returning {returns}")
     return z, truth
+
+
+def measurement_functions(measurement_model: Callable[[int], object] | None, k: int) -> tuple[object, object]:
+    """``measurement_model(k)`` checked to be a pair ``(h, H_jacobian)`` of functions of the state;
+    ``(None, None)`` without a model."""
+    if measurement_model is None:
+        return None, None
+    pair = measurement_model(k)
+    if not isinstance(pair, (tuple, list)) or len(pair) != 2 or not all(map(callable, pair)):
+        raise TypeError("measurement_model(k) must return a pair (h, H_jacobian) of functions of the"
+                        f" state; at k = {k} it returned {type(pair).__name__} {pair!r:.60}")
+    return pair[0], pair[1]
 
 
 def step_covariance(P: NDArray[np.float64], name: str = "P") -> NDArray[np.float64]:

@@ -35,10 +35,10 @@ from numpy.typing import ArrayLike, NDArray
 from magcal_lite import _kernels, attitude, kalman
 from magcal_lite import constants as C
 from magcal_lite._filter_checks import (FilterObject, Function, check_roll_index, check_run_inputs,
-                                         model_functions, model_result, state_indices)
+                                         measurement_functions, model_functions, model_result, state_indices)
 from magcal_lite._filterpy_runs import ekf_filterpy_run as filterpy_run
 from magcal_lite._history import record_run
-from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar
+from magcal_lite._validation import as_count, as_covariance, as_float_array, as_scalar, check_choice
 
 __all__ = [
     "ExtendedKalmanFilter",
@@ -190,8 +190,9 @@ class BatchExtendedKalmanFilter(ExtendedKalmanFilter):
     def __init__(self, f: Function, F_jacobian: Function, h: Function, H_jacobian: Function,
                  Q: ArrayLike, R: ArrayLike, x0: ArrayLike, P0: ArrayLike, *, roll_index: int | None = None) -> None:
         x = as_float_array(x0, "x0")
-        if x.ndim != 2 or x.shape[1] == 0:
-            raise ValueError(f"x0 must have shape (N, n), one state per trial; got shape {x.shape}")
+        if x.ndim != 2 or 0 in x.shape:
+            raise ValueError(f"x0 must have shape (N, n), one state per trial, N >= 1 and n >= 1;"
+                             f" got shape {x.shape}")
         self._setup(f, F_jacobian, h, H_jacobian, Q, R, x, P0, roll_index, x.shape[0])
 
     @property
@@ -243,7 +244,7 @@ def run_filter(
 
     def step(k: int, z_k: NDArray[np.float64]) -> bool:
         kf.predict()
-        h, H = measurement_model(k) if measurement_model is not None else (None, None)
+        h, H = measurement_functions(measurement_model, k)
         return kf.update(z_k, h, H)
 
     return record_run(kf, z, truth, step, kf.roll_index)
@@ -290,8 +291,11 @@ def thesis_filter(
         raise TypeError(f"params must be an AttitudeParams; got {type(p).__name__}")
     idx = list(state_indices(measured_states, "measured_states", allow_empty=False))
     H = np.eye(6)[idx]
+    check_choice(sigma_unit, "sigma_unit", ("deg", "rad"))
     R = np.diag(attitude.thesis_measurement_std(sigma_unit)[idx] ** 2)
-    Q, P0, x0 = q_scale * np.eye(6), p0_scale * np.eye(6), np.array(p.initial_state)
+    q = as_scalar(q_scale, "q_scale", nonnegative=True)
+    p0 = as_scalar(p0_scale, "p0_scale", positive=True)
+    Q, P0, x0 = q * np.eye(6), p0 * np.eye(6), np.array(p.initial_state)
 
     def f(x: NDArray[np.float64]) -> NDArray[np.float64]:
         return attitude.step(x, p)
@@ -470,6 +474,7 @@ def bias_filter(model: BiasEKFModel, magnetometer_std: float, n_trials: int, *, 
     if not isinstance(model, BiasEKFModel):
         raise TypeError(f"model must be a BiasEKFModel; got {type(model).__name__}")
     idx = list(model.measured_states)
+    check_choice(sigma_unit, "sigma_unit", ("deg", "rad"))
     s = as_scalar(magnetometer_std, "magnetometer_std", positive=True)
     p0 = np.array(C.BIAS_EKF_P0_DIAG if p0_diag is None else as_float_array(p0_diag, "p0_diag"), dtype=float)
     if p0.shape != (9,) or np.any(p0 <= 0):

@@ -12,6 +12,7 @@ from magcal_lite.ekf import (
     ExtendedKalmanFilter,
     filterpy_run,
     observability_rank,
+    bias_filter,
     run_filter,
     thesis_filter,
 )
@@ -183,6 +184,39 @@ def test_run_filter_rejects_bad_input(trajectory):
         run_filter(kf, trajectory.measurements[1:], truth=trajectory.states[1:])
     with pytest.raises(TypeError, match="measurement_model"):
         run_filter(kf, trajectory.measurements[1:], measurement_model=5)
+
+
+def _one():
+    return ExtendedKalmanFilter(*_thesis_filter_args())
+
+
+@pytest.mark.parametrize("call, error, match", [
+    (lambda: BatchExtendedKalmanFilter(*_thesis_filter_args()[:6], np.zeros((0, 6)), I6), ValueError,
+     r"x0 must have shape \(N, n\).*N >= 1.*got shape \(0, 6\)"),
+    (lambda: run_filter(_one(), np.zeros((0, 6))), ValueError, "measurements must hold at least one step"),
+    (lambda: run_filter(thesis_filter(n_trials=2), np.zeros((2, 0, 6))), ValueError, "at least one step"),
+    (lambda: run_filter(_one(), np.zeros((3, 6)), measurement_model=lambda k: 5), TypeError,
+     r"measurement_model\(k\) must return a pair \(h, H_jacobian\).* at k = 1 it returned int"),
+    (lambda: run_filter(_one(), np.zeros((3, 6)), measurement_model=lambda k: (1, 2)), TypeError, "a pair"),
+    (lambda: thesis_filter(sigma_unit="grad"), ValueError, "sigma_unit must be one of 'deg', 'rad'"),
+    (lambda: bias_filter(_bias_model(), 0.01, 2, sigma_unit="x"), ValueError, "sigma_unit must be one of"),
+    (lambda: thesis_filter(q_scale=-1), ValueError, "q_scale must be >= 0; got -1"),
+    (lambda: thesis_filter(p0_scale=0.0), ValueError, "p0_scale must be positive"),
+    # each shape once, and a named dimension without quotes
+    (lambda: ExtendedKalmanFilter(_one().f, lambda x: np.eye(5), *_thesis_filter_args()[2:]).predict(),
+     ValueError, r"F_jacobian\(x\) must return shape \(6, 6\); got"),
+    (lambda: run_filter(_one(), np.zeros((3, 5))), ValueError, r"must have shape \(n_steps, 6\); got"),
+    (lambda: run_filter(thesis_filter(n_trials=2), np.zeros((2, 3, 5))), ValueError,
+     r"must have shape \(2, n_steps, 6\); got"),
+])
+def test_bad_input_fails_naming_the_argument(call, error, match):
+    with pytest.raises(error, match=match):
+        call()
+
+
+def test_zero_steps_are_refused_as_by_the_linear_run():
+    with pytest.raises(ValueError, match="zs must hold at least one step"):
+        kalman.run_filter(np.eye(1), [[1.0]], [[0.0]], [[1.0]], [0.0], [[1.0]], np.zeros((0, 1)))
 
 
 def test_filterpy_run_rejects_bad_measurements():
