@@ -70,8 +70,8 @@ def rotation(axis: int, angle_rad: ArrayLike) -> NDArray[np.float64]:
     numpy.ndarray, shape ``np.shape(angle_rad) + (3, 3)``
         For example R3(a) = [[cos a, sin a, 0], [-sin a, cos a, 0], [0, 0, 1]].
     """
-    if axis not in (1, 2, 3) or isinstance(axis, bool):
-        raise ValueError(f"axis must be 1, 2 or 3; got {axis!r}")
+    if isinstance(axis, bool) or not isinstance(axis, (int, np.integer)) or axis not in (1, 2, 3):
+        raise ValueError(f"axis must be the integer 1, 2 or 3 (x, y, z); got {axis!r}")
     return _rotation(axis, as_float_array(angle_rad, "angle_rad"))
 
 
@@ -194,4 +194,10 @@ def field_attitude_jacobian(reference: ArrayLike, roll_rad: ArrayLike, pitch_rad
     """
     M = as_vectors(reference, "reference")
     check_choice(form, "form", DCM_FORMS)
-    return np.einsum("...jil,...l->...ij", _dcm_partials(_angles(roll_rad, pitch_rad, yaw_rad), form), M)
+    angles = _angles(roll_rad, pitch_rad, yaw_rad)
+    try:
+        np.broadcast_shapes(angles[0].shape, M.shape[:-1])
+    except ValueError:
+        raise ValueError(f"the angles (shape {angles[0].shape}) must broadcast against the leading"
+                         f" axes of reference (shape {M.shape}, leading {M.shape[:-1]})") from None
+    return np.einsum("...jil,...l->...ij", _dcm_partials(angles, form), M)

@@ -132,6 +132,13 @@ def test_rotation_and_dcm_reject_bad_input():
         dcm_partials(0.0, 0.0, 0.0, form="12")
 
 
+@pytest.mark.parametrize("axis", [1.0, 2.5, True, "1", np.float64(3.0)])
+def test_rotation_takes_only_an_integer_axis(axis):
+    with pytest.raises(ValueError, match=r"axis must be the integer 1, 2 or 3"):
+        rotation(axis, 0.1)
+    assert np.array_equal(rotation(np.int64(3), 0.1), rotation(3, 0.1))
+
+
 # --- the 3-2-1 matrix and the field's sensitivity to the angles -------------------------------------------------------------------
 
 @PROPERTY
@@ -166,6 +173,10 @@ def test_field_attitude_jacobian_matches_finite_differences():
         np.testing.assert_allclose(J[..., j], fd, atol=1e-8)
     with pytest.raises(ValueError, match="reference"):
         rotations.field_attitude_jacobian(np.ones((20, 2)), *ang.T)
+    with pytest.raises(ValueError, match=r"angles \(shape \(4,\)\) must broadcast against the leading"
+                       r" axes of reference \(shape \(5, 3\)"):
+        rotations.field_attitude_jacobian(np.ones((5, 3)), np.zeros(4), 0, 0)
+    assert rotations.field_attitude_jacobian(np.ones(3), np.zeros(4), 0, 0).shape == (4, 3, 3)
 
 
 def test_tilt_compensation_is_the_level_frame_of_the_321_rotation_without_yaw():
