@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from magcal_lite import attitude, ekf, field, lsq, sensors
 from magcal_lite import constants as C
-from magcal_lite._validation import as_count, as_float_array, check_choice, check_rng
+from magcal_lite._validation import as_count, as_float_array, as_scalar, check_choice, check_rng
 
 __all__ = [
     "TRIAL_SEEDS", "STRESS_SEED", "FilterRuns", "BiasReadings",
@@ -127,10 +127,14 @@ def thesis_filter_runs(trials: attitude.Trajectory, sigma_unit: str = "deg", *,
 def orbit_reference_field(t_s: NDArray[np.float64], u0_deg: float = 1.0, *, unit: str = "G") -> NDArray[np.float64]:
     """The reference field M_k of eq. 5.2 at times ``t_s``: the dipole of eq. 2.1 along the orbit.
 
-    The argument of latitude advances at the orbital rate from ``u0_deg`` (the thesis's trials:
-    1 deg); returns shape ``t_s.shape + (3,)``, orbit frame, in ``unit`` ("G" or "nT").
+    ``t_s`` is a 1-D sequence of times, s. The argument of latitude advances at the orbital rate
+    from ``u0_deg`` (the thesis's trials: 1 deg); returns shape ``(len(t_s), 3)``, orbit frame,
+    in ``unit`` ("G" or "nT").
     """
-    u = field.argument_of_latitude_deg(as_float_array(t_s, "t_s"), u0_deg=u0_deg)
+    t = as_float_array(t_s, "t_s")
+    if t.ndim != 1:
+        raise ValueError(f"t_s must be a 1-D sequence of times (n,), s; got shape {t.shape}")
+    u = field.argument_of_latitude_deg(t, u0_deg=u0_deg)
     return field.dipole_field(u, unit=unit)
 
 
@@ -163,6 +167,8 @@ def magnetometer_readings(trials: attitude.Trajectory, noise_std_G: float, *, rn
     The field is :func:`orbit_reference_field` at the trials' times, rotated into the body by the
     true attitude's DCM of ``form`` (:func:`~magcal_lite.attitude.dcm`).
     """
+    if not isinstance(trials, attitude.Trajectory):
+        raise TypeError(f"trials must be an attitude.Trajectory (thesis_trials); got {type(trials).__name__}")
     check_rng(rng)
     M = orbit_reference_field(trials.t_s)
     A = attitude.dcm(*np.moveaxis(trials.states[..., :3], -1, 0), form=form)
@@ -299,17 +305,18 @@ def nadir_run(n_steps: int = C.STEPS_PER_TRIAL, *, angle_std_rad: float = 0.02,
     wanders slightly.
 
     ``n_steps`` steps of 2.5 s from u = 1 deg, the dipole field of eq. 2.1, and roll,
-    pitch and yaw drawn white with standard deviation ``angle_std_rad`` (a stand-in
-    for the attitude that eq. 5.1 produces). ``rng`` defaults to a generator seeded
-    with :data:`NADIR_SEED`, so that every page that asks for the run gets the same
-    one.
+    pitch and yaw drawn white with standard deviation ``angle_std_rad`` (>= 0), a
+    stand-in for the attitude that eq. 5.1 produces. ``rng`` defaults to a generator
+    seeded with :data:`NADIR_SEED`, so that every page that asks for the run gets the
+    same one.
     """
     n = as_count(n_steps, "n_steps")
+    std = as_scalar(angle_std_rad, "angle_std_rad", nonnegative=True)
     rng = np.random.default_rng(NADIR_SEED) if rng is None else check_rng(rng)
     t = C.TIME_STEP_S * np.arange(n)
     u = field.argument_of_latitude_deg(t, u0_deg=1.0)
     M = orbit_reference_field(t)
-    angles = rng.normal(0.0, angle_std_rad, size=(n, 3))
+    angles = rng.normal(0.0, std, size=(n, 3))
     A = lsq.euler_321_dcm(*angles.T)
     return NadirRun(t, u, M, angles, A, np.einsum("kij,kj->ki", A, M))
 

@@ -59,6 +59,39 @@ def test_readings_follow_eq_5_2_and_eq_5_4_inverts_them():
         scenarios.bias_from_attitude(trials.states[..., :2], quiet.readings_G, M)
 
 
+def test_the_dcm_form_is_used_by_the_readings_and_by_eq_5_4():
+    trials = scenarios.thesis_trials("deg", 2)
+    M = scenarios.orbit_reference_field(trials.t_s)
+    angles = trials.states[..., :3]
+    read = {form: scenarios.magnetometer_readings(trials, 0.0, rng=np.random.default_rng(0), form=form)
+            for form in ("213", "321")}
+    assert not np.allclose(read["213"].readings_G, read["321"].readings_G)
+    for form, r in read.items():
+        A = attitude.dcm(*np.moveaxis(angles, -1, 0), form=form)
+        assert np.array_equal(r.true_dcm, A)
+        np.testing.assert_allclose(r.readings_G, np.einsum("nkij,kj->nki", A, M) + C.TRUE_BIAS_G, atol=1e-15)
+        b = scenarios.bias_from_attitude(angles, r.readings_G, M, form=form)
+        np.testing.assert_allclose(b, np.broadcast_to(C.TRUE_BIAS_G, b.shape), atol=1e-12)   # matching form: exact
+        other = "321" if form == "213" else "213"
+        wrong = scenarios.bias_from_attitude(angles, r.readings_G, M, form=other)
+        A_other = attitude.dcm(*np.moveaxis(angles[0, 1:], -1, 0), form=other)
+        assert np.allclose(wrong[0], lsq.estimate_bias(r.readings_G[0, 1:], A_other, M[1:]).bias)
+        assert np.abs(wrong - C.TRUE_BIAS_G).max() > 1e-3                # eq. 5.4 with the other DCM
+
+
+@pytest.mark.parametrize("call, error, match", [
+    (lambda: scenarios.nadir_run(angle_std_rad=-1), ValueError, "angle_std_rad must be >= 0; got -1"),
+    (lambda: scenarios.nadir_run(angle_std_rad="0.02"), TypeError, "angle_std_rad must be a real number"),
+    (lambda: scenarios.magnetometer_readings("tr", 0.01, rng=np.random.default_rng(0)), TypeError,
+     "trials must be an attitude.Trajectory"),
+    (lambda: scenarios.orbit_reference_field(np.zeros((2, 3))), ValueError,
+     r"t_s must be a 1-D sequence of times \(n,\), s; got shape \(2, 3\)"),
+])
+def test_bad_input_fails_naming_the_argument(call, error, match):
+    with pytest.raises(error, match=match):
+        call()
+
+
 def test_stress_case_is_the_same_on_every_call_and_its_bounds_order():
     case, again = scenarios.stress_case(5), scenarios.stress_case(5)
     assert np.array_equal(case.readings.readings_G, again.readings.readings_G)
