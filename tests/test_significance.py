@@ -27,6 +27,17 @@ def test_pooled_sd_and_its_interval_cover_the_truth():
         sig.pooled_sd([np.ones(1)])
 
 
+@pytest.mark.parametrize("level", [0.95, 0.9])
+def test_pooled_sd_interval_is_the_chi_square_interval(level):
+    groups = [np.array([1.0, 2.0, 4.0]), np.array([0.0, 3.0])]          # dof = 2 + 1
+    p = sig.pooled_sd(groups, level=level)
+    ss = 14 / 3 + 9 / 2                                                  # the groups' sums of squares
+    assert p.dof == 3 and np.isclose(p.sd, np.sqrt(ss / 3), rtol=1e-14)
+    lo = np.sqrt(ss / stats.chi2.ppf((1 + level) / 2, 3))               # nu s^2 / chi2 quantiles
+    hi = np.sqrt(ss / stats.chi2.ppf((1 - level) / 2, 3))
+    np.testing.assert_allclose(p.interval, (lo, hi), rtol=1e-10)
+
+
 def test_variance_tests_find_a_real_difference_and_not_a_false_one():
     rng = np.random.default_rng(1)
     a, b, c = rng.normal(0, 1, 200), rng.normal(3, 1, 300), rng.normal(0, 2, 200)
