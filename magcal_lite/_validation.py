@@ -161,6 +161,8 @@ def check_covariances(arr: NDArray[np.float64], name: str, *, definite: bool, li
     minor >= 0 (|P_ij| <= sqrt(P_ii P_jj), to the same 1e-12). A matrix of a stack is named
     by its index, ``P[2]``.
     """
+    if light and _light_pass(arr):
+        return
     scale = np.maximum(np.abs(arr).max(axis=(-1, -2), initial=0.0), np.finfo(float).tiny)
     tol = 1e-12 * scale
 
@@ -187,3 +189,17 @@ def check_covariances(arr: NDArray[np.float64], name: str, *, definite: bool, li
              " (smallest eigenvalue {value:.3g})", low)
         fail(low <= 0, "{where} must be positive definite; its smallest eigenvalue is {value:.3g}", low)
     fail(low < -tol, "{where} must be positive semi-definite; its smallest eigenvalue is {value:.3g}", low)
+
+
+def _light_pass(arr: NDArray[np.float64]) -> bool:
+    """The light checks of :func:`check_covariances` in a few whole-array operations (they run at
+    every filter step), with the tolerance scaled by the largest variance, which for a matrix
+    that passes is its largest entry: passing here implies passing there; a failure is reported
+    by the detailed checks."""
+    d = np.diagonal(arr, axis1=-2, axis2=-1)
+    if not (d >= 0).all():
+        return False
+    tol = 1e-12 * np.maximum(d.max(axis=-1), np.finfo(float).tiny)[..., None, None]
+    sd = np.sqrt(d)
+    return bool((np.abs(arr) <= sd[..., :, None] * sd[..., None, :] + tol).all()
+                and (np.abs(arr - np.swapaxes(arr, -1, -2)) <= tol).all())
