@@ -216,7 +216,7 @@ def predict(x: ArrayLike, P: ArrayLike, F: ArrayLike, Q: ArrayLike,
     The plain-function form of :meth:`KalmanFilter.predict` (as filterpy's ``kalman_filter.predict``):
     ``x`` (..., n), ``P`` (..., n, n), ``F`` (n, n), ``Q`` (n, n), ``Bu`` (..., n) the control
     term already multiplied by B. Returns ``(x-, P-)``, P- symmetrised. P is checked lightly, as
-    it is checked at every step: symmetric, with diagonal >= 0 and |P_ij| <= sqrt(P_ii P_jj)
+    it is checked at every step: symmetric, with diagonal >= 0 and ``abs(P_ij) <= sqrt(P_ii P_jj)``
     (no eigenvalues; the filters check P0 fully, :func:`initial_covariance`).
     """
     x, P = _stack(x, P)
