@@ -3,7 +3,8 @@
 Usage: ``python benchmarks/comparison.py [--runs N] [--trials N]``. Prints:
 
 * the full rerun of Tables 5.2 and 5.3, ``--trials`` trials x 3 methods x 600 steps each,
-  wall time (goal: <= 2 s on 2 cores);
+  wall time, each table simulated on its own, and as the command line runs the two together
+  (the whole command, imports included, is timed from outside: ``comparison.md``);
 * each method's time per sample (one magnetometer sample = one step of one trial), batched
   (the filters through the compiled kernels when numba is installed); the filters' ratios to
   filterpy are measured in ``benchmarks/ekf.py``, where filterpy runs the same model;
@@ -24,7 +25,7 @@ import time
 import numpy as np
 
 import timing
-from magcal_lite import ann_calibration, comparison
+from magcal_lite import ann_calibration, cli, comparison
 from magcal_lite import constants as C
 
 
@@ -47,6 +48,10 @@ def measure(runs: int = 3, trials: int = 1000) -> dict[str, float]:
         return {t: comparison.run_estimation_table(s, trials, np.random.default_rng(0)) for t, s in setups.items()}
 
     out["tables 5.2 + 5.3, full rerun [s]"] = _median_time(full, runs)
+    # As the command line runs them (``--table 5.2 --table 5.3``): one draw for both tables
+    # (simulate_tables), Table 5.3 reusing 5.2's EKF2, and the JSON text.
+    out["tables 5.2 + 5.3 as cli.compare runs them, JSON included [s]"] = _median_time(
+        lambda: cli.dumps(cli.compare(trials, 0, ("5.2", "5.3")).json), runs)
     res = full()["5.2"]
     samples = trials * C.STEPS_PER_TRIAL
     for m, sec in res.seconds.items():
