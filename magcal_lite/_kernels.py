@@ -128,6 +128,15 @@ def _ekf_model(kf: Any, measurement_model: Any, n_steps: int) -> tuple | None:
     return None
 
 
+def _aligned(shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """An empty float64 array whose data start on a 64-byte boundary (a cache line), so that the
+    kernel's rows of 64 trials fill whole lines (NumPy's large allocations start 16 bytes in)."""
+    size = int(np.prod(shape))
+    buffer = np.empty(size + 8)
+    start = (-buffer.ctypes.data % 64) // 8
+    return buffer[start:start + size].reshape(shape)
+
+
 def run_ekf(kf: Any, z: NDArray[np.float64], truth: NDArray[np.float64] | None, measurement_model: Any,
             backend: str) -> Any:
     """Run a :class:`~magcal_lite.ekf.BatchExtendedKalmanFilter` through the compiled kernel.
@@ -159,8 +168,8 @@ def run_ekf(kf: Any, z: NDArray[np.float64], truth: NDArray[np.float64] | None, 
     roll = -1 if kf.roll_index is None else kf.roll_index
     # The histories are written trials innermost and returned as (trials, steps, ...) views of
     # that memory: the kernel then writes whole cache lines in order (see _kernels_numba._write).
-    out = dict(xs=np.empty((n_steps + 1, n, N)), pd=np.empty((n_steps + 1, n, N)), ys=np.empty((n_steps, m, N)),
-               nis=np.empty((n_steps, N)), updated=np.empty((n_steps, N), dtype=np.bool_), nees=np.empty((N, n_steps + 1) if truth is not None else (0, 0)),
+    out = dict(xs=_aligned((n_steps + 1, n, N)), pd=_aligned((n_steps + 1, n, N)), ys=_aligned((n_steps, m, N)),
+               nis=_aligned((n_steps, N)), updated=np.empty((n_steps, N), dtype=np.bool_), nees=np.empty((N, n_steps + 1) if truth is not None else (0, 0)),
                cross=np.zeros(N, dtype=np.int64), x_end=np.empty((N, n)), P_end=np.empty((N, n, n)),
                y_end=np.empty((N, m)), S_end=np.empty((N, m, m)), nis_end=np.empty(N))
     flat = [a.reshape(-1) if name in ("xs", "pd", "ys", "nis", "updated") else a for name, a in out.items()]

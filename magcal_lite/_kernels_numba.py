@@ -315,18 +315,33 @@ def _roll_sides(w, slot, roll, side, cross, t0, nc, count):
         side[t] = now
 
 
+@intrinsic
+def _stream(typingctx, arr, index, value):
+    """arr[index] = value as a non-temporal store (past the caches: the history is written once)."""
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, value=args[0]).data
+        store = builder.store(args[2], builder.gep(data, [args[1]], inbounds=True))
+        store.set_metadata("nontemporal", builder.module.add_metadata([ir.Constant(ir.IntType(32), 1)]))
+        return context.get_dummy_value()
+    return types.none(arr, index, value), codegen
+
+
+
 @njit(**_OPTIONS)
 def _write(w, slot, n, m, N, nc, t0, k, xs, pd, ys, nis, updated):
     """The state after step k (x, diag P) and, for k >= 1, its innovation and NIS (NaN on a
     gap) and whether it was updated, into the flat histories laid out trials innermost,
     (steps + 1, n, trials), (steps, m, trials) and (steps, trials): each slot's values for the
-    chunk are consecutive there, so the writes are whole cache lines, in order (through views,
-    so that they vectorise)."""
+    chunk are consecutive there, so the writes are whole cache lines (the arrays start on a
+    line, ``_kernels._aligned``), stored past the caches: the history is written once and is
+    far larger than they are."""
     for i in range(n + n):
         at = slot[0] + i if i < n else slot[1] + (i - n) * n - (i - n) * (i - n - 1) // 2
         out = xs if i < n else pd
         row = (k * n + (i if i < n else i - n)) * N + t0
-        out[row:row + nc] = w[at * STRIDE:at * STRIDE + nc]
+        src = w[at * STRIDE:at * STRIDE + nc]
+        for t in range(nc):
+            _stream(out, row + t, src[t])
     if k == 0:
         return
     gap = w[slot[4] * STRIDE:slot[4] * STRIDE + nc]
@@ -337,9 +352,9 @@ def _write(w, slot, n, m, N, nc, t0, k, xs, pd, ys, nis, updated):
         at = slot[5] + r if r < m else slot[6]
         src = w[at * STRIDE:at * STRIDE + nc]
         row = ((k - 1) * m + r) * N + t0 if r < m else (k - 1) * N + t0
-        dst = ys[row:row + nc] if r < m else nis[row:row + nc]
+        out = ys if r < m else nis
         for t in range(nc):
-            dst[t] = np.nan if gap[t] != 0.0 else src[t]
+            _stream(out, row + t, np.nan if gap[t] != 0.0 else src[t])
 
 
 @njit(**_OPTIONS)
