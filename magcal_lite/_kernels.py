@@ -25,6 +25,7 @@ the reference.
 from __future__ import annotations
 
 import functools
+import sys
 from typing import Any
 
 import numpy as np
@@ -128,13 +129,40 @@ def _ekf_model(kf: Any, measurement_model: Any, n_steps: int) -> tuple | None:
     return None
 
 
-def _aligned(shape: tuple[int, ...]) -> NDArray[np.float64]:
-    """An empty float64 array whose data start on a 64-byte boundary (a cache line), so that the
-    kernel's rows of 64 trials fill whole lines (NumPy's large allocations start 16 bytes in)."""
-    size = int(np.prod(shape))
-    buffer = np.empty(size + 8)
+#: Memory of recent EKF histories, kept for reuse (at most two blocks, the latest used first):
+#: a block is handed out again only when nothing refers to it any more, that is when every
+#: history made in it has been dropped. Mapping fresh memory (page faults, zeroing) cost this
+#: virtual machine between a fifth and twice the kernel's own time per call.
+_BLOCKS: list[NDArray[np.float64]] = []
+
+
+def _history_block(words: int) -> NDArray[np.float64]:
+    """A float64 block of at least ``words`` values starting on a 64-byte boundary (a cache line,
+    so that the kernel's rows of 64 trials fill whole lines): a free block of this size from
+    :data:`_BLOCKS`, or a new one."""
+    for k, block in enumerate(_BLOCKS):
+        # free: referred to only by the list, the loop's name and getrefcount's argument
+        if block.size == words and sys.getrefcount(block) == 3:
+            _BLOCKS.insert(0, _BLOCKS.pop(k))
+            return block
+    buffer = np.empty(words + 8)
     start = (-buffer.ctypes.data % 64) // 8
-    return buffer[start:start + size].reshape(shape)
+    block = buffer[start:start + words]
+    _BLOCKS.insert(0, block)
+    del _BLOCKS[2:]
+    return block
+
+
+def _histories(shapes: dict[str, tuple[int, ...]]) -> dict[str, NDArray[np.float64]]:
+    """Empty float64 arrays of ``shapes``, views of one block of :func:`_history_block`, each
+    starting on a cache line."""
+    sizes = {name: -(-int(np.prod(shape)) // 8) * 8 for name, shape in shapes.items()}
+    block = _history_block(sum(sizes.values()))
+    out, at = {}, 0
+    for name, shape in shapes.items():
+        out[name] = block[at:at + int(np.prod(shape))].reshape(shape)
+        at += sizes[name]
+    return out
 
 
 def run_ekf(kf: Any, z: NDArray[np.float64], truth: NDArray[np.float64] | None, measurement_model: Any,
@@ -168,8 +196,8 @@ def run_ekf(kf: Any, z: NDArray[np.float64], truth: NDArray[np.float64] | None, 
     roll = -1 if kf.roll_index is None else kf.roll_index
     # The histories are written trials innermost and returned as (trials, steps, ...) views of
     # that memory: the kernel then writes whole cache lines in order (see _kernels_numba._write).
-    out = dict(xs=_aligned((n_steps + 1, n, N)), pd=_aligned((n_steps + 1, n, N)), ys=_aligned((n_steps, m, N)),
-               nis=_aligned((n_steps, N)), updated=np.empty((n_steps, N), dtype=np.bool_), nees=np.empty((N, n_steps + 1) if truth is not None else (0, 0)),
+    out = dict(**_histories(dict(xs=(n_steps + 1, n, N), pd=(n_steps + 1, n, N), ys=(n_steps, m, N), nis=(n_steps, N))),
+               updated=np.empty((n_steps, N), dtype=np.bool_), nees=np.empty((N, n_steps + 1) if truth is not None else (0, 0)),
                cross=np.zeros(N, dtype=np.int64), x_end=np.empty((N, n)), P_end=np.empty((N, n, n)),
                y_end=np.empty((N, m)), S_end=np.empty((N, m, m)), nis_end=np.empty(N))
     flat = [a.reshape(-1) if name in ("xs", "pd", "ys", "nis", "updated") else a for name, a in out.items()]

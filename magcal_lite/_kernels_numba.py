@@ -333,7 +333,7 @@ def _write(w, slot, n, m, N, nc, t0, k, xs, pd, ys, nis, updated):
     gap) and whether it was updated, into the flat histories laid out trials innermost,
     (steps + 1, n, trials), (steps, m, trials) and (steps, trials): each slot's values for the
     chunk are consecutive there, so the writes are whole cache lines (the arrays start on a
-    line, ``_kernels._aligned``), stored past the caches: the history is written once and is
+    line, ``_kernels._history_block``), stored past the caches: the history is written once and is
     far larger than they are."""
     for i in range(n + n):
         at = slot[0] + i if i < n else slot[1] + (i - n) * n - (i - n) * (i - n - 1) // 2

@@ -332,3 +332,22 @@ def test_the_body_field_and_eq_5_4_equal_the_reference(form):
         assert_same(estimation.ls_bias(data, att), estimation.ls_bias(data, att, backend="numpy"), "eq. 5.4")
     with pytest.raises(ValueError, match="backend"):
         estimation.ls_bias(data, data.states[..., :3], backend="fast")
+
+
+def test_a_history_s_memory_is_reused_only_once_nothing_refers_to_it(trials):
+    """The kernel keeps the memory of recent histories for reuse: two histories alive at once
+    never share memory, a block comes back only after every view of it is gone, and a reused
+    block gives the same numbers."""
+    z = np.ascontiguousarray(trials.measurements[:70, 1:])
+    run = (lambda: ekf.run_filter(ekf.thesis_filter(THESIS, n_trials=70), z))
+    first, second = run(), run()
+    assert not np.shares_memory(first.x, second.x) and not np.shares_memory(first.nis, second.y)
+    keep = first.y[:, 3]                                   # a view keeps the block in use
+    expected = first.x.copy()
+    del first
+    third = run()
+    assert not np.shares_memory(third.x, keep) and not np.shares_memory(third.x, second.x)
+    del keep, third
+    fourth = run()
+    np.testing.assert_array_equal(fourth.x, expected)
+    assert not np.shares_memory(fourth.P_diag, second.P_diag)
