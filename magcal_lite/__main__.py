@@ -205,10 +205,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         bar = tqdm(total=total, unit="trial", file=sys.stderr, desc="compare")
     try:
-        # Blocks of 100 trials move a progress bar; without one, blocks of 500 cost less (the
-        # same numbers: the trials are independent) and stay within cli.memory_estimate.
-        run = cli.compare(args.trials, args.seed, args.table, progress=bar.update if bar is not None else None,
-                          chunk=100 if bar is not None else 500)
+        run = cli.compare(args.trials, args.seed, args.table, progress=bar.update if bar is not None else None)
     finally:
         if bar is not None:
             bar.close()
