@@ -155,7 +155,7 @@ def paired_difference(a: ArrayLike, b: ArrayLike, true_bias_G: ArrayLike) -> Pai
     diff = ea - eb
     with np.errstate(divide="ignore", invalid="ignore"):
         z = np.where(se > 0, d.mean(axis=0) / np.where(se > 0, se, 1.0), 0.0)
-    from scipy import stats                      # here: the command line does not need it
+    from scipy import stats  # only here: the command line does not need it
 
     p = np.where(se > 0, 2 * stats.t.sf(np.abs(z), n - 1), 1.0)
     return PairedDifference(d.mean(axis=0), se, z, p, diff.mean(axis=0), diff.std(axis=0, ddof=1) / np.sqrt(n))
