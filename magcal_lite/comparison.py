@@ -141,11 +141,17 @@ class PairedDifference:
     estimate_diff_se: NDArray[np.float64]
 
 
-def paired_difference(a: ArrayLike, b: ArrayLike, true_bias_G: ArrayLike) -> PairedDifference:
-    """Compare two methods' estimates (N, 3) from the same trials, paired trial by trial."""
+def paired_difference(
+    a: ArrayLike, b: ArrayLike, true_bias_G: ArrayLike
+) -> PairedDifference:
+    """Compare two methods' estimates (N, 3) from the same trials, paired trial by
+    trial."""
     ea, eb = as_float_array(a, "a"), as_float_array(b, "b")
     if ea.ndim != 2 or ea.shape[1] != 3 or ea.shape[0] < 2 or ea.shape != eb.shape:
-        raise ValueError(f"a and b must have the same shape (N, 3), N >= 2; got {ea.shape} and {eb.shape}")
+        raise ValueError(
+            "a and b must have the same shape (N, 3), N >= 2; "
+            f"got {ea.shape} and {eb.shape}"
+        )
     t = as_float_array(true_bias_G, "true_bias_G")
     if t.shape != (3,):
         raise ValueError(f"true_bias_G must have shape (3,); got {t.shape}")
@@ -158,7 +164,8 @@ def paired_difference(a: ArrayLike, b: ArrayLike, true_bias_G: ArrayLike) -> Pai
     from scipy import stats  # only here: the command line does not need it
 
     p = np.where(se > 0, 2 * stats.t.sf(np.abs(z), n - 1), 1.0)
-    return PairedDifference(d.mean(axis=0), se, z, p, diff.mean(axis=0), diff.std(axis=0, ddof=1) / np.sqrt(n))
+    diff_se = diff.std(axis=0, ddof=1) / np.sqrt(n)
+    return PairedDifference(d.mean(axis=0), se, z, p, diff.mean(axis=0), diff_se)
 
 
 @dataclass(frozen=True)
@@ -388,21 +395,26 @@ def full_calibration_bias(data: EstimationData, n_trials: int | None = None) -> 
     return bias, bound, ok
 
 
-def ann_ekf_bias(data: EstimationData, attitude_rad: ArrayLike) -> NDArray[np.float64]:
-    r"""The thesis's first future-work idea made concrete: the ANN calibrates, the EKF supplies the targets.
+def ann_ekf_bias(
+    data: EstimationData, attitude_rad: ArrayLike
+) -> NDArray[np.float64]:
+    r"""The thesis's first future-work idea made concrete: the ANN calibrates, the
+    EKF supplies the targets.
 
-    The thesis's network is linear (2-5-2, linear activations), so whatever it learns is an
-    affine map; trained to convergence it is the least-squares affine map (``book/ann.md``).
-    Here its 3-D version maps each reading m_k to the reference field turned into the body
-    frame by the filter's attitude, :math:`A(\hat{\mathbf x}_k)\mathbf M_k \approx W^\mathsf{T}
-    \mathbf m_k + \mathbf c`, fitted in closed form (``ann_calibration.affine_lstsq``), and the
-    bias is the reading that maps to zero: :math:`\hat{\mathbf b} = -W^{-\mathsf{T}}\mathbf c`.
+    The thesis's network is linear (2-5-2, linear activations), so whatever it learns
+    is an affine map; trained to convergence it is the least-squares affine map
+    (``book/ann.md``). Here its 3-D version maps each reading m_k to the reference
+    field turned into the body frame by the filter's attitude, :math:`A(\hat{\mathbf
+    x}_k)\mathbf M_k \approx W^\mathsf{T} \mathbf m_k + \mathbf c`, fitted in closed
+    form (``ann_calibration.affine_lstsq``), and the bias is the reading that maps to
+    zero: :math:`\hat{\mathbf b} = -W^{-\mathsf{T}}\mathbf c`.
 
     Parameters
     ----------
     data : EstimationData
     attitude_rad : array_like, shape (N, n_steps + 1, 3)
-        The filter's roll, pitch, yaw (e.g. ``method_attitudes(data, "EKF1+LS")``), rad.
+        The filter's roll, pitch, yaw (e.g. ``method_attitudes(data, "EKF1+LS")``),
+        rad.
 
     Returns
     -------
@@ -415,29 +427,51 @@ def ann_ekf_bias(data: EstimationData, attitude_rad: ArrayLike) -> NDArray[np.fl
     return -np.linalg.solve(np.swapaxes(W, -1, -2), c[..., None])[..., 0]
 
 
-def realtime_bias(data: EstimationData, *, method: str = "ukf", parameters: str = "bias", n_trials: int | None = None,
-                  **options: Any) -> realtime_calibration.RealtimeCalibrationRun:
-    r"""The real-time calibration without attitude (``realtime_calibration.calibrate_realtime``) on these trials.
+def realtime_bias(
+    data: EstimationData,
+    *,
+    method: str = "ukf",
+    parameters: str = "bias",
+    n_trials: int | None = None,
+    **options: Any,
+) -> realtime_calibration.RealtimeCalibrationRun:
+    r"""The real-time calibration without attitude
+    (``realtime_calibration.calibrate_realtime``) on these trials.
 
-    Each of the first ``n_trials`` trials (default all) is filtered sample by sample over steps
-    1 ... n_steps from its magnetometer readings, the reference magnitudes :math:`|\mathbf M_k|`
-    and the setup's sigma_m, by ``method`` ("ukf" or "ekf"), estimating ``parameters`` ("bias",
-    or "full": the bias and D). The NEES is taken against the true bias, and D = 0 (the harness's
-    sensor has no scale-factor or misalignment error). Units: G. ``options`` (x0, P0, Q, alpha,
-    beta, kappa) go to ``calibrate_realtime``; ``run.bias`` holds the estimates (n, 3).
+    Each of the first ``n_trials`` trials (default all) is filtered sample by sample
+    over steps 1 ... n_steps from its magnetometer readings, the reference magnitudes
+    :math:`|\mathbf M_k|` and the setup's sigma_m, by ``method`` ("ukf" or "ekf"),
+    estimating ``parameters`` ("bias", or "full": the bias and D). The NEES is taken
+    against the true bias, and D = 0 (the harness's sensor has no scale-factor or
+    misalignment error). Units: G. ``options`` (x0, P0, Q, alpha, beta, kappa) go to
+    ``calibrate_realtime``; ``run.bias`` holds the estimates (n, 3).
     """
     d = _check_data(data)
     check_choice(parameters, "parameters", tuple(realtime_calibration.PARAMETERS))
     unknown = sorted(set(options) - {"x0", "P0", "Q", "alpha", "beta", "kappa"})
     if unknown:
-        raise TypeError(f"realtime_bias takes the filter options x0, P0, Q, alpha, beta, kappa; got {', '.join(unknown)}"
-                        " (the readings, the reference magnitudes, sigma_m and the truth come from data)")
-    n = d.n_trials if n_trials is None else as_count(n_trials, "n_trials", maximum=d.n_trials)
+        raise TypeError(
+            "realtime_bias takes the filter options x0, P0, Q, alpha, beta, kappa; "
+            f"got {', '.join(unknown)} (the readings, the reference magnitudes, "
+            "sigma_m and the truth come from data)"
+        )
+    n = (
+        d.n_trials
+        if n_trials is None
+        else as_count(n_trials, "n_trials", maximum=d.n_trials)
+    )
     b = np.array(d.setup.true_bias_G)
     truth = b if parameters == "bias" else np.concatenate([b, np.zeros(6)])
     H = np.linalg.norm(d.reference_field_G[1:], axis=1)
-    return realtime_calibration.calibrate_realtime(d.magnetometer_G[:n, 1:], H, d.setup.magnetometer_std_G, method=method,
-                                                   parameters=parameters, truth=truth, **options)
+    return realtime_calibration.calibrate_realtime(
+        d.magnetometer_G[:n, 1:],
+        H,
+        d.setup.magnetometer_std_G,
+        method=method,
+        parameters=parameters,
+        truth=truth,
+        **options,
+    )
 
 
 def igrf_reference_field(setup: EstimationSetup, date: _dt.datetime = _dt.datetime(2025, 1, 1)) -> NDArray[np.float64]:

@@ -93,25 +93,38 @@ class NoiseEstimate:
 NOISE_METHODS: tuple[str, ...] = ("GYRO+LS", "EKF1+LS")
 
 
-def thesis_noise_estimate(table: str, methods: Sequence[str] = NOISE_METHODS, level: float = 0.95) -> NoiseEstimate:
-    """Estimate sigma_m (G) from the printed per-trial estimates of Table ``"5.2"`` or ``"5.3"``.
+def thesis_noise_estimate(
+    table: str, methods: Sequence[str] = NOISE_METHODS, level: float = 0.95
+) -> NoiseEstimate:
+    """Estimate sigma_m (G) from the printed per-trial estimates of Table ``"5.2"``
+    or ``"5.3"``.
 
-    The rows of ``methods`` are pooled about their own means (:func:`magcal_lite.significance.pooled_sd`) and
-    scaled by the square root of the steps per trial. The default rows, GYRO+LS and EKF1+LS, use an
-    attitude whose error moves eq. 5.4 by well under a tenth of sigma_m/sqrt(600) in either
-    reading; EKF2+LS is left out, so that its rows can test the reading (``book/ekf.md``). The
-    interval assumes independent, normal trials: the thesis's methods drew separate noise
-    (``book/comparison.md``) and the axes are independent.
+    The rows of ``methods`` are pooled about their own means
+    (:func:`magcal_lite.significance.pooled_sd`) and scaled by the square root of the
+    steps per trial. The default rows, GYRO+LS and EKF1+LS, use an attitude whose
+    error moves eq. 5.4 by well under a tenth of sigma_m/sqrt(600) in either reading;
+    EKF2+LS is left out, so that its rows can test the reading
+    (``book/ekf_thesis_filters.md``). The interval assumes independent, normal
+    trials: the thesis's methods drew separate noise (``book/comparison.md``) and the
+    axes are independent.
     """
     check_choice(table, "table", ("5.2", "5.3"))
     rows = C.thesis_tables()[f"table_5_{table[-1]}"]
     names = tuple(methods)
     for m in names:
         check_choice(m, "methods", METHODS)
-    pooled = significance.pooled_sd([rows[m][c]["per_trial"] for m in names for c in ("bx", "by", "bz")], level)
+    pooled = significance.pooled_sd(
+        [rows[m][c]["per_trial"] for m in names for c in ("bx", "by", "bz")], level
+    )
     root = np.sqrt(C.STEPS_PER_TRIAL)
-    return NoiseEstimate(table, float(pooled.sd * root), (float(pooled.interval[0] * root), float(pooled.interval[1] * root)),
-                         pooled.dof, pooled.level, names)
+    return NoiseEstimate(
+        table,
+        float(pooled.sd * root),
+        (float(pooled.interval[0] * root), float(pooled.interval[1] * root)),
+        pooled.dof,
+        pooled.level,
+        names,
+    )
 
 
 #: sigma_m per table, G: the estimates that :meth:`EstimationSetup.table` uses.
@@ -127,16 +140,19 @@ class EstimationSetup:
     n_steps : int
         Steps of eq. 5.1 per trial (thesis: 600).
     magnetometer_std_G : float
-        Magnetometer noise sigma_m per axis, G. The thesis says only "randn"; the spread of its
-        trials implies about a tenth of a gauss: default Table 5.2's estimate
-        (:data:`TABLE_NOISE_G`; :meth:`table` takes each table's own).
+        Magnetometer noise sigma_m per axis, G. The thesis says only "randn"; the
+        spread of its trials implies about a tenth of a gauss: default Table 5.2's
+        estimate (:data:`TABLE_NOISE_G`; :meth:`table` takes each table's own).
     sigma_unit : {"deg", "rad"}
-        How to read the printed 0.0289 and 0.0069: degrees (default), as the thesis's EKF2 column
-        requires (``book/ekf.md``), or radians, the alternative.
+        How to read the printed 0.0289 and 0.0069: degrees (default), as the thesis's
+        EKF2 column requires (``book/ekf_thesis_filters.md``), or radians, the
+        alternative.
     gyro_noise_deg : float
-        Extra white error added to the measured Euler angles, deg (Table 5.3: 0.0289; Table 5.2: 0).
+        Extra white error added to the measured Euler angles, deg (Table 5.3: 0.0289;
+        Table 5.2: 0).
     u0_deg : float
-        Argument of latitude at the first step, deg (the true bias is 10 % of the field at 1 deg).
+        Argument of latitude at the first step, deg (the true bias is 10 % of the
+        field at 1 deg).
     true_bias_G : tuple of float
         The bias to be estimated, G (Tables 5.2-5.3's "true" row).
     params : AttitudeParams
@@ -152,27 +168,41 @@ class EstimationSetup:
     params: attitude.AttitudeParams = field(default_factory=attitude.AttitudeParams)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "n_steps", as_count(self.n_steps, "n_steps", minimum=2))
-        object.__setattr__(self, "magnetometer_std_G", as_scalar(self.magnetometer_std_G, "magnetometer_std_G", positive=True))
+        object.__setattr__(
+            self, "n_steps", as_count(self.n_steps, "n_steps", minimum=2)
+        )
+        object.__setattr__(
+            self,
+            "magnetometer_std_G",
+            as_scalar(self.magnetometer_std_G, "magnetometer_std_G", positive=True),
+        )
         check_choice(self.sigma_unit, "sigma_unit", ("deg", "rad"))
         g = as_scalar(self.gyro_noise_deg, "gyro_noise_deg")
         if g < 0:
-            raise ValueError(f"gyro_noise_deg must be >= 0 (a standard deviation, deg); got {g}")
+            raise ValueError(
+                f"gyro_noise_deg must be >= 0 (a standard deviation, deg); got {g}"
+            )
         object.__setattr__(self, "gyro_noise_deg", g)
         object.__setattr__(self, "u0_deg", as_scalar(self.u0_deg, "u0_deg"))
         b = as_float_array(self.true_bias_G, "true_bias_G")
         if b.shape != (3,):
-            raise ValueError(f"true_bias_G must have three components (G); got shape {b.shape}")
+            raise ValueError(
+                f"true_bias_G must have three components (G); got shape {b.shape}"
+            )
         object.__setattr__(self, "true_bias_G", tuple(float(v) for v in b))
         if not isinstance(self.params, attitude.AttitudeParams):
-            raise TypeError(f"params must be an AttitudeParams; got {type(self.params).__name__}")
+            raise TypeError(
+                f"params must be an AttitudeParams; got {type(self.params).__name__}"
+            )
 
     @classmethod
     def table(cls, name: str, **changes: Any) -> EstimationSetup:
-        """The setup of Table ``"5.2"`` or ``"5.3"`` (gyro error 0.0289 deg), at that table's sigma_m, with ``changes``."""
+        """The setup of Table ``"5.2"`` or ``"5.3"`` (gyro error 0.0289 deg), at that
+        table's sigma_m, with ``changes``."""
         check_choice(name, "name", ("5.2", "5.3"))
         gyro = C.TABLE_5_3_ATTITUDE_NOISE_DEG if name == "5.3" else 0.0
-        return replace(cls(gyro_noise_deg=gyro, magnetometer_std_G=TABLE_NOISE_G[name]), **changes)
+        base = cls(gyro_noise_deg=gyro, magnetometer_std_G=TABLE_NOISE_G[name])
+        return replace(base, **changes)
 
 
 @dataclass(frozen=True)
@@ -400,9 +430,9 @@ def ls_bias(data: EstimationData, angles_rad: ArrayLike, reference_field_G: Arra
 def method_attitudes(data: EstimationData, method: str) -> NDArray[np.float64]:
     """The attitude (N, n_steps + 1, 3) that ``method`` feeds to eq. 5.4, rad.
 
-    ``GYRO+LS``: the measured angles; ``EKF1+LS``/``EKF2+LS``: the thesis's filter (§5.2.2,
-    batched over the trials) on all six / the three rate measurements; ``truth``: the true
-    attitude (the reference for the Cramér-Rao bound).
+    ``GYRO+LS``: the measured angles; ``EKF1+LS``/``EKF2+LS``: the thesis's filter
+    (§5.2.2, batched over the trials) on all six / the three rate measurements;
+    ``truth``: the true attitude (the reference for the Cramér-Rao bound).
     """
     d = _check_data(data)
     check_choice(method, "method", METHODS + ("truth",))
@@ -411,7 +441,12 @@ def method_attitudes(data: EstimationData, method: str) -> NDArray[np.float64]:
     if method == "GYRO+LS":
         return d.measured_states[..., :3]
     idx = _MEASURED[method]
-    kf = ekf.thesis_filter(d.setup.params, measured_states=idx, sigma_unit=d.setup.sigma_unit, n_trials=d.n_trials)
+    kf = ekf.thesis_filter(
+        d.setup.params,
+        measured_states=idx,
+        sigma_unit=d.setup.sigma_unit,
+        n_trials=d.n_trials,
+    )
     hist = ekf.run_filter(kf, d.measured_states[:, 1:, list(idx)])
     return hist.x[..., :3]
 
