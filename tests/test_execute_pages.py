@@ -57,6 +57,13 @@ def test_a_reused_kernel_forgets_the_page_before_and_prints_what_a_fresh_one_pri
     assert fresh[2] is None
     assert outputs(ran[1][1]) == outputs(fresh[1])
     assert len(nbformat.reads(ran[1][1], as_version=4).cells) == len(execute_pages.read_page(second).cells)
+    # the build finds the executed page in its cache by the hash of the page as it reads it
+    from jupyter_cache import get_cache
+
+    cache = get_cache(str(tmp_path / "cache"))
+    _, executed_key = cache.create_hashed_notebook(nbformat.reads(ran[1][1], as_version=4))
+    _, page_key = cache.create_hashed_notebook(execute_pages.read_page(second))
+    assert executed_key == page_key
 
 
 def test_a_failing_page_is_reported_and_the_kernel_goes_on(tmp_path):

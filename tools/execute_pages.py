@@ -106,19 +106,26 @@ del matplotlib"""
 
 def execute_in(km: KernelManager, path: str, timeout: int) -> tuple[str, str | None, str | None, float]:
     """Execute one page in the running kernel of ``km``, after RESET; as :func:`execute_page`."""
-    nb = read_page(pathlib.Path(path))
-    nb.cells.insert(0, nbformat.v4.new_code_cell(RESET))
+    nb = read_page(pathlib.Path(path))  # executed as read: the build finds it by its hash
     start = time.perf_counter()
-    client = NotebookClient(nb, km=km, timeout=timeout, allow_errors=False,
-                            resources={"metadata": {"path": str(pathlib.Path(path).parent)}})
+    reset = km.client()
+    reset.start_channels()
     try:
-        client.execute()
+        reset.wait_for_ready(timeout=timeout)
+        reply = reset.execute_interactive(RESET, timeout=timeout, output_hook=lambda msg: None)
+        if reply["content"]["status"] != "ok":
+            raise RuntimeError(f"the kernel's reset failed: {reply['content'].get('evalue')}")
+        client = NotebookClient(nb, km=km, timeout=timeout, allow_errors=False, record_timing=False,
+                                resources={"metadata": {"path": str(pathlib.Path(path).parent)}})
+        try:
+            client.execute()
+        finally:
+            if client.kc is not None:
+                client.kc.stop_channels()
     except Exception as exc:  # a failing cell, a timeout, a dead kernel: the build reports it
         return path, None, f"{type(exc).__name__}: {exc}", time.perf_counter() - start
     finally:
-        if client.kc is not None:
-            client.kc.stop_channels()
-    del nb.cells[0]
+        reset.stop_channels()
     return path, nbformat.writes(nb), None, time.perf_counter() - start
 
 

@@ -15,11 +15,11 @@
 #   2. two lanes, one per core:
 #      lane 1: the strict HTML build of the book, which takes the pages' outputs from phase 1
 #              (tools/execute_pages.py --executed: a page whose notebook failed there is executed
-#              again here, and its error reported by the build); the single-page build; then the
-#              tests that read the built book (browser, PDF, the table of contents);
+#              again here, and its error reported by the build); the single-page build; then
+#              Chromium's print of the PDF beside the tests that read the built book (browser,
+#              PDF, the table of contents), the PDF's tests waiting for the print;
 #      lane 2: the package's and the exercises' tests, slow ones included, and the docstrings'
-#              examples; then, once the single page exists, Chromium's print of the PDF, which
-#              lane 1's PDF tests wait for.
+#              examples.
 #
 # So every page is executed once, by nbval, and the book shows what that run printed: the build
 # checks the same sources (a test fails when notebooks/ drifts from book/). Exit status: ruff's,
@@ -37,7 +37,6 @@ trap 'rm -rf "$LOGS"' EXIT
 BUILD_TESTS=(tests/test_browser.py tests/test_pdf.py tests/test_project.py)
 EXECUTED=_build/nbval-executed
 DOCTESTS=(--doctest-modules magcal_lite)
-SINGLE_DONE="$LOGS/single.status"
 
 exec 3>&1                      # the terminal: each lane's steps are announced there as they end
 say() { echo "make $MODE [$((SECONDS - start)) s] $*" >&3; }
@@ -73,17 +72,30 @@ phase_nbval() {
     return "$rc2"
 }
 
+print_pdf() {  # Chromium's print of the single page; its status is what the PDF tests wait for
+    local prc=0
+    mkdir -p _build/pdf
+    "$BIN/python" tools/print_pdf.py > _build/pdf/print.log 2>&1 || prc=$?
+    echo "$prc" > _build/pdf/print.status
+    say "lane 1: the PDF printed (exit $prc)"
+    return "$prc"
+}
+
 lane_build() {
-    local rc=0
+    local rc=0 prc=0 pdf_pid
     "$BIN/python" tools/execute_pages.py --executed "$EXECUTED" || rc=$?
     "$BIN/jupyter-book" build . --builder html "${STRICT[@]}" || rc=$?
     say "lane 1: the strict HTML build ended (exit $rc)"
     if [ "$rc" -eq 0 ]; then "$BIN/jupyter-book" build . --builder singlehtml "${STRICT[@]}" || rc=$?; fi
-    echo "$rc" > "$SINGLE_DONE"
     [ "$rc" -eq 0 ] || return "$rc"
     echo "The book is at $PWD/_build/html/index.html"
+    print_pdf &                   # beside the tests of the built book, which wait for it where they must
+    pdf_pid=$!
     MAGCAL_PDF_WAIT=1 run_pytest "${BUILD_TESTS[@]}" || rc=$?
     say "lane 1: the tests of the built book ended (exit $rc)"
+    wait "$pdf_pid" || prc=$?
+    cat _build/pdf/print.log
+    [ "$prc" -eq 0 ] || rc=$prc
     return "$rc"
 }
 
@@ -92,16 +104,6 @@ lane_run() {
     for t in "${BUILD_TESTS[@]}"; do ignore+=("--ignore=$t"); done
     run_pytest tests "${ignore[@]}" "${DOCTESTS[@]}" || rc=$?
     say "lane 2: the package's and the exercises' tests ended (exit $rc)"
-    while [ ! -f "$SINGLE_DONE" ]; do sleep 2; done          # the single page, from lane 1
-    if [ "$(cat "$SINGLE_DONE")" = 0 ]; then
-        mkdir -p _build/pdf
-        local prc=0
-        "$BIN/python" tools/print_pdf.py > _build/pdf/print.log 2>&1 || prc=$?
-        echo "$prc" > _build/pdf/print.status
-        cat _build/pdf/print.log
-        [ "$prc" -eq 0 ] || rc=$prc
-        say "lane 2: the PDF printed (exit $prc)"
-    fi
     return "$rc"
 }
 
