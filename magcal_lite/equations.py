@@ -152,13 +152,18 @@ def resolve(path: str) -> Any:
     raise ValueError(f"{path!r} names nothing importable in magcal_lite")
 
 
+def _role(label: str) -> str:
+    """The role that links to a label of the book, by its kind: eq, prf:ref or ref."""
+    if label.startswith("eq-"):
+        return "eq"
+    if label.split("-")[0] in {"thm", "def", "prop", "alg"}:
+        return "prf:ref"
+    return "ref"
+
+
 def reference(label: str) -> str:
     """The MyST role that links to a label of the book, chosen by its kind."""
-    if label.startswith("eq-"):
-        return f"{{eq}}`{label}`"
-    if label.split("-")[0] in {"thm", "def", "prop", "alg"}:
-        return f"{{prf:ref}}`{label}`"
-    return f"{{ref}}`{label}`"
+    return f"{{{_role(label)}}}`{label}`"
 
 
 def _code_reference(path: str) -> str:
@@ -186,11 +191,7 @@ def _same(a: Any, b: Any) -> bool:
 
 
 def _rst_reference(label: str) -> str:
-    if label.startswith("eq-"):
-        return f":eq:`{label}`"
-    if label.split("-")[0] in {"thm", "def", "prop", "alg"}:
-        return f":prf:ref:`{label}`"
-    return f":ref:`{label}`"
+    return f":{_role(label)}:`{label}`"
 
 
 def _autodoc_defined_in(app: Any, what: str, name: str, obj: Any, options: Any, lines: list[str]) -> None:

@@ -171,14 +171,7 @@ def field_spherical(
     h\cos m\phi)P_n^m/\sin\theta`; B_theta points south, B_phi east. Inputs broadcast
     together; geocentric, r in km.
     """
-    if (
-        not isinstance(coefficients, GaussCoefficients)
-        or coefficients.g.shape[0] != 1
-    ):
-        raise ValueError(
-            "coefficients must be one set of GaussCoefficients (from "
-            "gauss_coefficients(date))"
-        )
+    _check_one_set(coefficients)
     r, colat, lon = np.broadcast_arrays(
         as_float_array(radius_km, "radius_km"),
         as_float_array(colatitude_deg, "colatitude_deg"),
@@ -238,17 +231,18 @@ class IgrfDipole:
     north_pole_longitude_deg: float
 
 
-def dipole_from_coefficients(coefficients: GaussCoefficients) -> IgrfDipole:
-    """The centred dipole of the degree-1 Gauss coefficients: M = a^3 sqrt(g10^2 +
-    g11^2 + h11^2)."""
-    if (
-        not isinstance(coefficients, GaussCoefficients)
-        or coefficients.g.shape[0] != 1
-    ):
+def _check_one_set(coefficients: object) -> None:
+    if not isinstance(coefficients, GaussCoefficients) or coefficients.g.shape[0] != 1:
         raise ValueError(
             "coefficients must be one set of GaussCoefficients (from "
             "gauss_coefficients(date))"
         )
+
+
+def dipole_from_coefficients(coefficients: GaussCoefficients) -> IgrfDipole:
+    """The centred dipole of the degree-1 Gauss coefficients: M = a^3 sqrt(g10^2 +
+    g11^2 + h11^2)."""
+    _check_one_set(coefficients)
     g10, g11, h11 = (
         coefficients.g[0, 1, 0],
         coefficients.g[0, 1, 1],
