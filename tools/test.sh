@@ -150,9 +150,9 @@ run_pid=$!
 build_rc=0; wait "$build_pid" || build_rc=$?
 run_rc=0; wait "$run_pid" || run_rc=$?
 
-echo "=== lane 1: the book's build and the tests of the built book (exit $build_rc)"
+echo "=== lane 1: the book's build, the PDF and the tests of the built book (exit $build_rc)"
 cat "$LOGS/build.log"
-echo "=== lane 2: the package and the exercises, the PDF (exit $run_rc)"
+echo "=== lane 2: the package and the exercises (exit $run_rc)"
 cat "$LOGS/run.log"
 echo "make test: $((SECONDS - start)) s"
 [ "$nbval_rc" -eq 0 ] || exit "$nbval_rc"
