@@ -58,18 +58,27 @@ nbval_halves() {  # the notebooks in two halves of about equal size, largest fir
     done
 }
 
-phase_nbval() {
-    local rc1=0 rc2=0 nbval=(-p nbval_executed --nbval-save-executed "$EXECUTED" --nbval-lax --nbval-current-env)
-    nbval_halves
-    PYTHONPATH=tools run_pytest "${nbval[@]}" "${HALF1[@]}" > "$LOGS/nbval1.log" 2>&1 &
-    local pid=$!
-    PYTHONPATH=tools run_pytest "${nbval[@]}" "${HALF2[@]}" > "$LOGS/nbval2.log" 2>&1 || rc2=$?
+# Two pytest runs side by side, one per core, with the arguments in the arrays PAIR1 and PAIR2;
+# $1 and $2 name them above their output. Exit status: the first run's failure, or the second's.
+pytest_pair() {
+    local rc1=0 rc2=0 pid
+    run_pytest "${PAIR1[@]}" > "$LOGS/pair1.log" 2>&1 &
+    pid=$!
+    run_pytest "${PAIR2[@]}" > "$LOGS/pair2.log" 2>&1 || rc2=$?
     wait "$pid" || rc1=$?
-    echo "=== phase 1: nbval over ${HALF1[*]} (exit $rc1)"; cat "$LOGS/nbval1.log"
-    echo "=== phase 1: nbval over ${HALF2[*]} (exit $rc2)"; cat "$LOGS/nbval2.log"
-    say "phase 1: nbval ended (exit $rc1, $rc2)"
+    echo "=== $1 (exit $rc1)"; cat "$LOGS/pair1.log"
+    echo "=== $2 (exit $rc2)"; cat "$LOGS/pair2.log"
     [ "$rc1" -eq 0 ] || return "$rc1"
     return "$rc2"
+}
+
+phase_nbval() {
+    local rc=0 nbval=(-p nbval_executed --nbval-save-executed "$EXECUTED" --nbval-lax --nbval-current-env)
+    nbval_halves
+    PAIR1=("${nbval[@]}" "${HALF1[@]}"); PAIR2=("${nbval[@]}" "${HALF2[@]}")
+    PYTHONPATH=tools pytest_pair "phase 1: nbval over ${HALF1[*]}" "phase 1: nbval over ${HALF2[*]}" || rc=$?
+    say "phase 1: nbval ended (exit $rc)"
+    return "$rc"
 }
 
 print_pdf() {  # Chromium's print of the single page; its status is what the PDF tests wait for
@@ -118,21 +127,16 @@ fi
 # everything else in the other.
 HEAVY=(tests/test_exercises.py tests/test_kernels.py)
 check_lanes() {
-    local rest=() rc1=0 rc2=0 t skip
+    local rest=() rc=0 t skip
     for t in tests/test_*.py; do
         skip=0
         for b in "${BUILD_TESTS[@]}" "${HEAVY[@]}"; do [ "$t" = "$b" ] && skip=1; done
         [ "$skip" -eq 1 ] || rest+=("$t")
     done
-    run_pytest -q -m "not slow" "${HEAVY[@]}" "${DOCTESTS[@]}" > "$LOGS/check1.log" 2>&1 &
-    local pid1=$!
-    run_pytest -q -m "not slow" "${rest[@]}" > "$LOGS/check2.log" 2>&1 || rc2=$?
-    wait "$pid1" || rc1=$?
-    echo "=== the exercises, the compiled kernels and the doctests (exit $rc1)"; cat "$LOGS/check1.log"
-    echo "=== the other tests of the package (exit $rc2)"; cat "$LOGS/check2.log"
+    PAIR1=(-q -m "not slow" "${HEAVY[@]}" "${DOCTESTS[@]}"); PAIR2=(-q -m "not slow" "${rest[@]}")
+    pytest_pair "the exercises, the compiled kernels and the doctests" "the other tests of the package" || rc=$?
     echo "make check: $((SECONDS - start)) s"
-    [ "$rc1" -eq 0 ] || return "$rc1"
-    return "$rc2"
+    return "$rc"
 }
 if [ "$MODE" = check ]; then
     check_lanes
