@@ -160,14 +160,29 @@ AXE_RUN = """async ([tags, rules]) => {
     // No preload: axe would fetch the sheets that the theme @imports, against the wrong base URL.
     const options = {runOnly: {type: "tag", values: tags}, resultTypes: ["violations"], preload: false};
     if (rules) options.rules = rules;
-    // MathJax draws each formula as hundreds of elements that inherit the text's colour: axe
-    // checks each formula's container, not those.
-    const context = {include: [document], exclude: [["mjx-math"], ["mjx-assistive-mml"]]};
-    const result = await axe.run(context, options);
-    return result.violations.map((v) => ({
-        id: v.id, impact: v.impact, help: v.help,
-        nodes: v.nodes.map((n) => n.target.join(" ")),
-    }));
+    // MathJax draws each formula as hundreds of elements (mjx-math, aria-hidden, in the text's
+    // colour) beside a copy for screen readers (mjx-assistive-mml): axe checks each formula's
+    // container, not those. Walking them still costs axe a third of its time, so while it runs
+    // each drawing is swapped for an empty box of the same size, and put back afterwards.
+    const drawings = Array.from(document.querySelectorAll("mjx-container > mjx-math"));
+    const boxes = drawings.map((math) => math.getBoundingClientRect());
+    const standIns = drawings.map((math, i) => {
+        const box = document.createElement("mjx-stand-in");
+        box.style.cssText = `display: inline-block; width: ${boxes[i].width}px; ` +
+            `height: ${boxes[i].height}px; vertical-align: ${getComputedStyle(math).verticalAlign}`;
+        return box;
+    });
+    drawings.forEach((math, i) => math.replaceWith(standIns[i]));
+    const context = {include: [document], exclude: [["mjx-math"], ["mjx-assistive-mml"], ["mjx-stand-in"]]};
+    try {
+        const result = await axe.run(context, options);
+        return result.violations.map((v) => ({
+            id: v.id, impact: v.impact, help: v.help,
+            nodes: v.nodes.map((n) => n.target.join(" ")),
+        }));
+    } finally {
+        standIns.forEach((box, i) => box.replaceWith(drawings[i]));
+    }
 }"""
 
 # axe over a few parts of the page only (CSS selectors), every rule of the tags.

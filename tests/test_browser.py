@@ -292,6 +292,10 @@ SET_MODE = """(mode) => {
 }"""
 
 
+# bb.AXE_RUN swaps each formula's drawing for an empty box while axe runs, then puts it back.
+STAND_INS_LEFT = "() => document.querySelectorAll('mjx-stand-in').length"
+
+
 @dataclass
 class PageReport:
     shown: str
@@ -330,6 +334,8 @@ async def audit_page(context, rel: str, base_url: str, axe: bb.AxeScript) -> Pag
         problems += [f"{where}: {line}" for line in bb.failing_axe(violations)]
         if viewport == bb.PHONE:
             findings += await layout_audit.measure_phone(page, ENFORCED_LAYOUT_RULES)
+    if left := await page.evaluate(STAND_INS_LEFT):
+        problems.append(f"{left} formulas not put back after axe ran")
     problems += [str(finding) for finding in findings]
     problems += [f"request to outside the book blocked: {url}" for url in log.blocked]
     problems += log.errors
@@ -568,6 +574,32 @@ def test_dark_desktop_frame(browser: Browser | None, base_url: str | None) -> No
         frame = ["#pst-primary-sidebar", "#pst-secondary-sidebar", ".bd-header-article", "footer"]
         violations = page.evaluate(bb.AXE_RUN_ON, [frame, bb.AXE_TAGS])
         assert not bb.failing_axe(violations), "\n".join(bb.failing_axe(violations))
+
+
+# Faults that axe must still find while the formulas' drawings are swapped for empty boxes:
+# grey text beside the formulas, and display formulas that scroll but are no keyboard stop.
+STAND_IN_FAULTS = ("p, li { color: #aaa !important; } mjx-container[display=true] "
+                   "{ overflow-x: auto !important; max-width: 40px !important; }")
+FAULTY_PAGE = "book/ekf.html"
+
+
+def test_axe_finds_faults_beside_formulas_while_their_drawings_are_swapped_out(
+        browser: Browser | None, base_url: str | None) -> None:
+    """The swap in bb.AXE_RUN hides nothing from axe that it checks, and puts every formula
+    back: the faults above are found, and the page has as many drawn formulas after as before."""
+    with _SyncOpen(browser, base_url and bb.page_url(base_url, FAULTY_PAGE),
+                   viewport=bb.PHONE) as opened:
+        page = opened.page
+        drawn = "() => document.querySelectorAll('mjx-container > mjx-math').length"
+        before = page.evaluate(drawn)
+        assert before > 0, f"{FAULTY_PAGE} has no formula to swap"
+        page.add_style_tag(content=STAND_IN_FAULTS)
+        page.evaluate("() => document.querySelectorAll('mjx-container').forEach("
+                      "(el) => el.removeAttribute('tabindex'))")
+        page.evaluate(bb.axe_script().source)
+        found = {v["id"] for v in page.evaluate(bb.AXE_RUN, [bb.AXE_TAGS, None])}
+        assert {"color-contrast", "scrollable-region-focusable"} <= found, found
+        assert page.evaluate(drawn) == before and page.evaluate(STAND_INS_LEFT) == 0
 
 
 # --- search ------------------------------------------------------------------------------------------
