@@ -7,23 +7,22 @@
 # examples, without the book (no build, no notebooks, no browser, no PDF) and without the tests
 # marked slow (a Jupyter kernel per workbook), in two pytest processes, one per core.
 #
-# `make test` on two cores (the machine it is written for has two), in two phases:
-#
-#   1. nbval over notebooks/, the generated notebooks split in two halves, one per core: every
-#      page executed, cell by cell, in Jupyter's own way. tools/nbval_executed.py keeps what each
-#      notebook's run produced.
-#   2. two lanes, one per core:
-#      lane 1: the strict HTML build of the book, which takes the pages' outputs from phase 1
-#              (tools/execute_pages.py --executed: a page whose notebook failed there is executed
-#              again here, and its error reported by the build); the single-page build; then
-#              Chromium's print of the PDF beside the tests that read the built book (browser,
-#              PDF, the table of contents), the PDF's tests waiting for the print;
-#      lane 2: the package's and the exercises' tests, slow ones included, and the docstrings'
-#              examples.
-#
-# So every page is executed once, by nbval, and the book shows what that run printed: the build
-# checks the same sources (a test fails when notebooks/ drifts from book/). Exit status: ruff's,
-# then the first failure of phase 1, lane 1, lane 2, in that order; pytest's 5 ("collected no
+# `make test` on two cores (the machine it is written for has two), in two lanes, one per core,
+# each starting with one half of nbval over notebooks/ (the generated notebooks split in two
+# halves of about equal size): every page executed, cell by cell, in Jupyter's own way, and
+# what each notebook's run produced kept (tools/nbval_executed.py). The lane whose half ends
+# first goes on with
+#   the package's and the exercises' tests, slow ones included, and the docstrings' examples;
+# the other, once both halves have ended, with
+#   the strict HTML build of the book, which takes the pages' outputs from nbval
+#   (tools/execute_pages.py --executed: a page whose notebook failed there is executed again
+#   here, and its error reported by the build); the single-page build; then Chromium's print of
+#   the PDF beside the tests that read the built book (browser, PDF, the table of contents),
+#   the PDF's tests waiting for the print.
+# So neither core waits for the other when its half of nbval ends, and every page is executed once, by
+# nbval, and the book shows what that run printed: the build checks the same sources (a test
+# fails when notebooks/ drifts from book/). Exit status: ruff's, then the first failure of
+# nbval, the build's lane, the package's tests, in that order; pytest's 5 ("collected no
 # tests") counts as a failure.
 set -u -o pipefail
 cd "$(dirname "$0")/.."
@@ -72,13 +71,23 @@ pytest_pair() {
     return "$rc2"
 }
 
-phase_nbval() {
-    local rc=0 nbval=(-p nbval_executed --nbval-save-executed "$EXECUTED" --nbval-lax --nbval-current-env)
-    nbval_halves
-    PAIR1=("${nbval[@]}" "${HALF1[@]}"); PAIR2=("${nbval[@]}" "${HALF2[@]}")
-    PYTHONPATH=tools pytest_pair "phase 1: nbval over ${HALF1[*]}" "phase 1: nbval over ${HALF2[*]}" || rc=$?
-    say "phase 1: nbval ended (exit $rc)"
-    return "$rc"
+NBVAL=(-p nbval_executed --nbval-save-executed "$EXECUTED" --nbval-lax --nbval-current-env)
+
+# One lane: nbval over the half given, then the package's tests if the other half is still
+# running, else (both halves done) the book's build and the tests of the built book.
+lane() {
+    local name=$1 rc=0; shift
+    PYTHONPATH=tools run_pytest "${NBVAL[@]}" "$@" > "$LOGS/nbval-$name.log" 2>&1 || rc=$?
+    say "nbval over half $name ended (exit $rc)"
+    echo "$rc" > "$LOGS/nbval-$name.status"
+    if mkdir "$LOGS/first-half-done" 2>/dev/null; then
+        echo run > "$LOGS/lane-$name.kind"
+        lane_run > "$LOGS/lane-$name.log" 2>&1
+    else
+        while [ ! -s "$LOGS/nbval-1.status" ] || [ ! -s "$LOGS/nbval-2.status" ]; do sleep 0.2; done
+        echo build > "$LOGS/lane-$name.kind"
+        lane_build > "$LOGS/lane-$name.log" 2>&1
+    fi
 }
 
 print_pdf() {  # Chromium's print of the single page; its status is what the PDF tests wait for
@@ -86,7 +95,7 @@ print_pdf() {  # Chromium's print of the single page; its status is what the PDF
     mkdir -p _build/pdf
     "$BIN/python" tools/print_pdf.py > _build/pdf/print.log 2>&1 || prc=$?
     echo "$prc" > _build/pdf/print.status
-    say "lane 1: the PDF printed (exit $prc)"
+    say "the PDF printed (exit $prc)"
     return "$prc"
 }
 
@@ -94,14 +103,14 @@ lane_build() {
     local rc=0 prc=0 pdf_pid
     "$BIN/python" tools/execute_pages.py --executed "$EXECUTED" || rc=$?
     "$BIN/jupyter-book" build . --builder html "${STRICT[@]}" || rc=$?
-    say "lane 1: the strict HTML build ended (exit $rc)"
+    say "the strict HTML build ended (exit $rc)"
     if [ "$rc" -eq 0 ]; then "$BIN/jupyter-book" build . --builder singlehtml "${STRICT[@]}" || rc=$?; fi
     [ "$rc" -eq 0 ] || return "$rc"
     echo "The book is at $PWD/_build/html/index.html"
     print_pdf &                   # beside the tests of the built book, which wait for it where they must
     pdf_pid=$!
     MAGCAL_PDF_WAIT=1 run_pytest "${BUILD_TESTS[@]}" || rc=$?
-    say "lane 1: the tests of the built book ended (exit $rc)"
+    say "the tests of the built book ended (exit $rc)"
     wait "$pdf_pid" || prc=$?
     cat _build/pdf/print.log
     [ "$prc" -eq 0 ] || rc=$prc
@@ -112,7 +121,7 @@ lane_run() {
     local rc=0 ignore=()
     for t in "${BUILD_TESTS[@]}"; do ignore+=("--ignore=$t"); done
     run_pytest tests "${ignore[@]}" "${DOCTESTS[@]}" || rc=$?
-    say "lane 2: the package's and the exercises' tests ended (exit $rc)"
+    say "the package's and the exercises' tests ended (exit $rc)"
     return "$rc"
 }
 
@@ -143,21 +152,31 @@ if [ "$MODE" = check ]; then
     exit $?
 fi
 
-say "phase 1 started: nbval over the notebooks, on both cores"
+say "two lanes started, each with half of nbval over the notebooks; their output follows when both end"
 rm -rf _build
-nbval_rc=0; phase_nbval || nbval_rc=$?
-say "phase 2 started: two lanes; their full output follows when both end"
-lane_build > "$LOGS/build.log" 2>&1 &
-build_pid=$!
-lane_run > "$LOGS/run.log" 2>&1 &
-run_pid=$!
-build_rc=0; wait "$build_pid" || build_rc=$?
-run_rc=0; wait "$run_pid" || run_rc=$?
-
-echo "=== lane 1: the book's build, the PDF and the tests of the built book (exit $build_rc)"
-cat "$LOGS/build.log"
-echo "=== lane 2: the package and the exercises (exit $run_rc)"
-cat "$LOGS/run.log"
+nbval_halves
+lane 1 "${HALF1[@]}" &
+pid1=$!
+lane 2 "${HALF2[@]}" &
+pid2=$!
+rc1=0; wait "$pid1" || rc1=$?
+rc2=0; wait "$pid2" || rc2=$?
+nbval_rc=0; build_rc=0; run_rc=0
+for n in 1 2; do
+    names="${HALF1[*]}"; [ "$n" -eq 2 ] && names="${HALF2[*]}"
+    echo "=== nbval over half $n: $names (exit $(cat "$LOGS/nbval-$n.status"))"
+    cat "$LOGS/nbval-$n.log"
+    [ "$nbval_rc" -ne 0 ] || nbval_rc=$(cat "$LOGS/nbval-$n.status")
+done
+for n in 1 2; do
+    rc=$rc1; [ "$n" -eq 2 ] && rc=$rc2
+    if [ "$(cat "$LOGS/lane-$n.kind")" = build ]; then
+        echo "=== the book's build, the PDF and the tests of the built book (exit $rc)"; build_rc=$rc
+    else
+        echo "=== the package and the exercises (exit $rc)"; run_rc=$rc
+    fi
+    cat "$LOGS/lane-$n.log"
+done
 echo "make test: $((SECONDS - start)) s"
 [ "$nbval_rc" -eq 0 ] || exit "$nbval_rc"
 [ "$build_rc" -eq 0 ] || exit "$build_rc"
