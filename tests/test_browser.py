@@ -518,7 +518,9 @@ def test_the_code_column_holds_85_characters(browser: Browser | None, base_url: 
         assert scrolls_with(95), f"{NAV_PAGE}: a code line of 95 characters is not found to scroll"
 
 
-NAV_PAGE = "book/kalman.html"
+# A chapter page with sections, code and a few formulas: those that load it need no more, and
+# a page with fewer formulas opens faster.
+NAV_PAGE = "book/sensors.html"
 
 
 @pytest.mark.parametrize("width", [390, 800])
@@ -534,7 +536,7 @@ def test_phone_navigation_buttons_open_the_sidebars(browser: Browser | None, bas
                    is_mobile=True) as opened:
         page = opened.page
         for toggle, dialog, link in (
-            (".primary-toggle", "#pst-primary-sidebar-modal", "nav.bd-docs-nav a[href='sensors.html']"),
+            (".primary-toggle", "#pst-primary-sidebar-modal", "nav.bd-docs-nav a[href='kalman.html']"),
             (".secondary-toggle", "#pst-secondary-sidebar-modal", "nav.page-toc a[href='#exercises']"),
         ):
             visible = page.locator(f"{toggle}:visible")
