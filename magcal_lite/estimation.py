@@ -264,41 +264,22 @@ def simulate_estimation(setup: EstimationSetup, n_trials: int,
     if not isinstance(setup, EstimationSetup):
         kind = type(setup).__name__
         raise TypeError(f"setup must be an EstimationSetup; got {kind}")
-    n = as_count(n_trials, "n_trials")
-    check_rng(rng)
-    sigma = attitude.thesis_measurement_std(setup.sigma_unit)
-    traj = attitude.simulate(setup.n_steps, setup.params, rng, sigma=sigma,
-                             n_trials=n)
-    gyro_rad = np.radians(setup.gyro_noise_deg)
-    gyro = rng.standard_normal((n, setup.n_steps + 1, 3)) * gyro_rad
-    measured = traj.measurements.copy()
-    measured[..., :3] += gyro
-    u_deg = fieldmod.argument_of_latitude_deg(traj.t_s, u0_deg=setup.u0_deg)
-    reference = fieldmod.dipole_field(u_deg)
-    if true_field_G is None:
-        truth = reference
-    else:
-        truth = as_float_array(true_field_G, "true_field_G")
-        if truth.shape != reference.shape:
-            raise ValueError(f"true_field_G must have shape {reference.shape} "
-                             f"(orbit frame, G); got {truth.shape}")
-    angles = traj.states[..., :3]
-    body = rotate_field(angles, truth, setup.params.dcm_form)        # A(x_k) M_k
-    noise = setup.magnetometer_std_G * rng.standard_normal(body.shape)
-    mag = body + np.array(setup.true_bias_G) + noise
-    return EstimationData(setup, traj.t_s, traj.states, measured, reference, truth,
-                          mag)
+    return simulate_tables([setup], n_trials, rng, true_field_G=true_field_G)[0]
 
 
 def simulate_tables(setups: Sequence[EstimationSetup], n_trials: int,
-                    rng: np.random.Generator) -> list[EstimationData]:
+                    rng: np.random.Generator, *,
+                    true_field_G: ArrayLike | None = None) -> list[EstimationData]:
     """:func:`simulate_estimation` for several setups from one set of random numbers.
 
-    The setups may differ in ``gyro_noise_deg``, ``magnetometer_std_G`` and ``true_bias_G``
-    only (Tables 5.2 and 5.3). Each result equals ``simulate_estimation(setup, n_trials, r)``
-    with ``r`` a generator in ``rng``'s present state, number for number: the same draws, in the
-    same order, scaled by each setup's own noise. Faster, for the command line: the draws and the
-    truth are made once, and the truth, which has no process noise and so is the same in every
+    The setups may differ in ``gyro_noise_deg``, ``magnetometer_std_G`` and
+    ``true_bias_G`` only (Tables 5.2 and 5.3). Each result equals
+    ``simulate_estimation(setup, n_trials, r)`` with ``r`` a generator in ``rng``'s
+    present state, number for number: the same draws, in the same order, scaled by
+    each setup's own noise. The draws are those of
+    :func:`magcal_lite.attitude.simulate` (the measurement noise of the six states),
+    then the gyro error, then the magnetometer noise; they and the truth are made
+    once, and the truth, which has no process noise and so is the same in every
     trial, is stepped for one trial.
     """
     setups = list(setups)
@@ -310,23 +291,33 @@ def simulate_tables(setups: Sequence[EstimationSetup], n_trials: int,
         raise ValueError(f"setups must agree in {', '.join(same)}")
     n = as_count(n_trials, "n_trials")
     check_rng(rng)
-    one = attitude.simulate(first.n_steps, first.params, rng=np.random.default_rng(0),
-                            measurement_std=np.zeros(6))           # the truth, one trial
+    one = attitude.simulate(first.n_steps, first.params,                # the truth,
+                            rng=np.random.default_rng(0),               # one trial
+                            measurement_std=np.zeros(6))
     states = np.broadcast_to(one.states, (n,) + one.states.shape).copy()
     sigma = attitude.thesis_measurement_std(first.sigma_unit)
-    base = states + sigma * rng.standard_normal(states.shape)      # as attitude.simulate
+    base = states + sigma * rng.standard_normal(states.shape)  # as attitude.simulate
     z_gyro = rng.standard_normal((n, first.n_steps + 1, 3))
     z_mag = rng.standard_normal((n, first.n_steps + 1, 3))
     u_deg = fieldmod.argument_of_latitude_deg(one.t_s, u0_deg=first.u0_deg)
     reference = fieldmod.dipole_field(u_deg)
-    body = rotate_field(states[:1, :, :3], reference, first.params.dcm_form)
+    if true_field_G is None:
+        truth = reference
+    else:
+        truth = as_float_array(true_field_G, "true_field_G")
+        if truth.shape != reference.shape:
+            raise ValueError(f"true_field_G must have shape {reference.shape} "
+                             f"(orbit frame, G); got {truth.shape}")
+    body = rotate_field(states[:1, :, :3], truth,                     # A(x_k) M_k
+                        first.params.dcm_form)
     body = np.broadcast_to(body, (n,) + body.shape[1:])
     out = []
     for setup in setups:
         measured = base.copy()
         measured[..., :3] += z_gyro * np.radians(setup.gyro_noise_deg)
         mag = body + np.array(setup.true_bias_G) + setup.magnetometer_std_G * z_mag
-        out.append(EstimationData(setup, one.t_s, states, measured, reference, reference, mag))
+        out.append(EstimationData(setup, one.t_s, states, measured, reference, truth,
+                                  mag))
     return out
 
 

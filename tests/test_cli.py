@@ -217,10 +217,30 @@ def test_two_tables_in_one_process_give_each_table_s_own_numbers(tmp_path):
         cli.compare(3, 2, ["5.2", "5.4"])
 
 
-def test_simulate_tables_equals_simulate_estimation_table_by_table():
-    """The command line's one draw for Tables 5.2 and 5.3 gives, table by table, exactly the
-    trials that simulate_estimation draws from the same generator state; setups that differ in
-    anything but their noise and bias are refused."""
+def _drawn_trials(setup, n_trials, rng, truth=None):
+    """The trials of one setup drawn step by step as the thesis's experiment is described: the
+    attitude of every trial simulated and measured (attitude.simulate), then the gyro error, then
+    the magnetometer's reading of the rotated field with its noise."""
+    from magcal_lite import attitude, field
+
+    traj = attitude.simulate(setup.n_steps, setup.params, rng, n_trials=n_trials,
+                             sigma=attitude.thesis_measurement_std(setup.sigma_unit))
+    measured = traj.measurements.copy()
+    measured[..., :3] += rng.standard_normal((n_trials, setup.n_steps + 1, 3)) * np.radians(setup.gyro_noise_deg)
+    reference = field.dipole_field(field.argument_of_latitude_deg(traj.t_s, u0_deg=setup.u0_deg))
+    truth = reference if truth is None else truth
+    roll, pitch, yaw = np.moveaxis(traj.states[..., :3], -1, 0)
+    body = np.einsum("...kij,kj->...ki", attitude.dcm(roll, pitch, yaw, setup.params.dcm_form), truth)
+    mag = body + np.array(setup.true_bias_G) + setup.magnetometer_std_G * rng.standard_normal(body.shape)
+    return {"t_s": traj.t_s, "states": traj.states, "measured_states": measured,
+            "reference_field_G": reference, "true_field_G": truth, "magnetometer_G": mag}
+
+
+def test_simulate_tables_draws_each_table_s_trials_as_the_step_by_step_simulation():
+    """The command line's one draw for Tables 5.2 and 5.3 (and simulate_estimation, which is that
+    draw for one setup) gives, table by table, the trials that the step-by-step simulation draws
+    from the same generator state, to rounding; setups that differ in anything but their noise and
+    bias are refused."""
     from dataclasses import replace
 
     from magcal_lite import attitude, estimation
@@ -231,13 +251,24 @@ def test_simulate_tables_equals_simulate_estimation_table_by_table():
         both = estimation.simulate_tables(setups, 7, np.random.default_rng(11))
         for setup, data in zip(setups, both):
             alone = estimation.simulate_estimation(setup, 7, np.random.default_rng(11))
+            drawn = _drawn_trials(setup, 7, np.random.default_rng(11))
             assert data.setup == setup
-            for name in ("t_s", "states", "measured_states", "reference_field_G", "true_field_G", "magnetometer_G"):
-                np.testing.assert_array_equal(getattr(data, name), getattr(alone, name), err_msg=name)
+            for name, expected in drawn.items():
+                np.testing.assert_allclose(getattr(data, name), expected, rtol=0, atol=1e-15, err_msg=name)
+                np.testing.assert_array_equal(getattr(alone, name), getattr(data, name), err_msg=name)
+    truth = 1.1 * both[0].reference_field_G
+    igrf_like = estimation.simulate_estimation(setups[0], 3, np.random.default_rng(5), true_field_G=truth)
+    drawn = _drawn_trials(setups[0], 3, np.random.default_rng(5), truth)
+    np.testing.assert_allclose(igrf_like.magnetometer_G, drawn["magnetometer_G"], rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(igrf_like.true_field_G, truth)
+    with pytest.raises(ValueError, match="true_field_G"):
+        estimation.simulate_estimation(setups[0], 3, np.random.default_rng(5), true_field_G=truth[:-1])
     with pytest.raises(ValueError, match="agree"):
         estimation.simulate_tables([setups[0], replace(setups[1], n_steps=41)], 3, np.random.default_rng(1))
     with pytest.raises(TypeError, match="EstimationSetup"):
         estimation.simulate_tables([], 3, np.random.default_rng(1))
+    with pytest.raises(TypeError, match="EstimationSetup"):
+        estimation.simulate_estimation("5.2", 3, np.random.default_rng(1))
 
 
 def test_the_plumbing_lives_in_cli_and_stays_importable_from_comparison():
