@@ -8,12 +8,11 @@ reference they equal to rounding (tested to 1e-12).
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from numba import njit
 
-from magcal_lite._kernels_numba import _OPTIONS, _REDUCED, _sincos
+from magcal_lite._kernels_numba import _OPTIONS, _sincos_into
 
 
 @njit(inline="always", **_OPTIONS)
@@ -34,18 +33,7 @@ def _field_trig(angles, n, seq, ang, cs, sn):
         index = seq[r, 1]
         for k in range(K):
             ang[k] = angles[n, k, index]
-        cos_out, sin_out = cs[r], sn[r]
-        far = 0
-        for k in range(K):
-            sin_k, cos_k = _sincos(ang[k])
-            cos_out[k] = cos_k
-            sin_out[k] = sin_k
-            far += 0 if abs(ang[k]) <= _REDUCED else 1
-        if far:
-            for k in range(K):
-                if not abs(ang[k]) <= _REDUCED:
-                    cos_out[k] = math.cos(ang[k])
-                    sin_out[k] = math.sin(ang[k])
+        _sincos_into(ang, cs[r], sn[r])
 
 
 @njit(inline="always", **_OPTIONS)

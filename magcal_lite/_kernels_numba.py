@@ -224,6 +224,23 @@ def _sincos(x):
     return (-sin_x if q >= 2.0 else sin_x), (-cos_x if (q == 1.0) | (q == 2.0) else cos_x)
 
 
+@njit(inline="always", **_OPTIONS)
+def _sincos_into(angle, cos_out, sin_out):
+    """cos and sin of every angle (rad) of ``angle`` into ``cos_out`` and ``sin_out``: by
+    :func:`_sincos`, and through libm for the angles beyond ``_REDUCED`` or not finite."""
+    far = 0
+    for t in range(angle.shape[0]):
+        sin_t, cos_t = _sincos(angle[t])
+        cos_out[t] = cos_t
+        sin_out[t] = sin_t
+        far += 0 if abs(angle[t]) <= _REDUCED else 1
+    if far:
+        for t in range(angle.shape[0]):
+            if not abs(angle[t]) <= _REDUCED:
+                cos_out[t] = math.cos(angle[t])
+                sin_out[t] = math.sin(angle[t])
+
+
 @njit(**_OPTIONS)
 def _trig(w, slot, pitch, nc):
     """cos and sin of roll and yaw (and of pitch if ``pitch``) into the trig slots; returns
@@ -235,18 +252,7 @@ def _trig(w, slot, pitch, nc):
         if a == 1 and not pitch:
             continue
         x, c, s = (slot[0] + a) * STRIDE, (slot[2] + 2 * a) * STRIDE, (slot[2] + 2 * a + 1) * STRIDE
-        angle, cos_out, sin_out = w[x:x + nc], w[c:c + nc], w[s:s + nc]
-        far = 0
-        for t in range(nc):
-            sin_t, cos_t = _sincos(angle[t])
-            cos_out[t] = cos_t
-            sin_out[t] = sin_t
-            far += 0 if abs(angle[t]) <= _REDUCED else 1
-        if far:                                          # large or non-finite angles: libm
-            for t in range(nc):
-                if not abs(w[x + t]) <= _REDUCED:
-                    w[c + t] = math.cos(w[x + t])
-                    w[s + t] = math.sin(w[x + t])
+        _sincos_into(w[x:x + nc], w[c:c + nc], w[s:s + nc])
     total, roll_cos = w[slot[13] * STRIDE:slot[13] * STRIDE + nc], w[slot[2] * STRIDE:slot[2] * STRIDE + nc]
     total[:] = 0.0
     for i in range(n):
