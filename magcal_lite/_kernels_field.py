@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+# numba's cache of the kernels below follows this file only: after an edit of _sincos_into (in
+# _kernels_numba.py) delete __pycache__/_kernels_field.* so that they are compiled again.
 from magcal_lite._kernels_numba import _OPTIONS, _sincos_into
 
 

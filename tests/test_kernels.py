@@ -92,6 +92,24 @@ def test_ekf1_equals_the_reference_over_1000_trials_with_gaps_and_nees(trials):
     assert np.isfinite(np.delete(a.nis[4], 300)).all()
 
 
+def test_ekf1_with_far_angles_equals_the_reference(trials):
+    """Yaw readings far beyond the range of the kernel's own sine and cosine (in some
+    trials, 3e5 rad): the kernel turns to libm for those trials' angles, as NumPy does."""
+    z = trials.measurements[:8, 1:].copy()
+    z[2:5, :, 2] += 3e5
+    (a, ka), (b, kb) = run_both(lambda: ekf.thesis_filter(THESIS, n_trials=8), z)
+    assert np.abs(b.x[2:5, -1, 2]).min() > 1e5        # the filter followed them
+    for name in ("x", "P_diag", "y"):
+        assert_same(getattr(a, name), getattr(b, name), name)
+    # An innovation of those trials is a difference of numbers of 3e5, each rounded to 6e-11
+    # rad: against innovations of about 1e-3 rad their NIS agree to about 1e-7, not 1e-10.
+    np.testing.assert_allclose(a.nis, b.nis, rtol=1e-6, atol=0, equal_nan=True)
+    np.testing.assert_allclose(a.nis[[0, 1, 5, 6, 7]], b.nis[[0, 1, 5, 6, 7]], rtol=1e-10, atol=0)
+    for name in ("x", "P", "S"):
+        assert_same(getattr(ka, name), getattr(kb, name), f"kf.{name}")
+    assert_same(ka.y, kb.y, "kf.y", tol=1e-9)           # the same rounding of 6e-11 rad
+
+
 def test_ekf2_rates_only_equals_the_reference(trials):
     z = trials.measurements[:, 1:, 3:].copy()
     z[11, 50:60] = np.nan
@@ -314,12 +332,12 @@ def test_kernel_sources_are_regenerated_from_their_keys():
 def test_the_body_field_and_eq_5_4_equal_the_reference(form):
     """The compiled A(angles) M and mean residual equal the NumPy code, for every DCM form, on
     C-ordered angles and on strided views (a filter's history), with angles beyond the range of
-    the kernel's own sine and cosine and a NaN (both then from libm, as NumPy's)."""
+    the kernel's own sine and cosine, a NaN and 1e300 rad (then from libm, as NumPy's)."""
     from magcal_lite import estimation
 
     rng = np.random.default_rng(5)
     angles = rng.uniform(-4.0, 4.0, (40, 601, 3))
-    angles[3, 7, 1], angles[5, 9, 2], angles[6, 2, 0] = 2.5e5, -1e7, np.nan
+    angles[3, 7, 1], angles[5, 9, 2], angles[6, 2, 0], angles[8, 4, 1] = 2.5e5, -1e7, np.nan, 1e300
     M = rng.normal(size=(601, 3))
     for view in (angles, np.moveaxis(np.ascontiguousarray(np.moveaxis(angles, 0, -1)), -1, 0)[:, 1:]):
         K = view.shape[1]
