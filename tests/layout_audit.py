@@ -5,12 +5,17 @@
 3. ``page-scrolls-sideways``: a page wider than a 390 px phone screen (and what sticks out);
 4. ``small-figure-text``: a figure whose tick labels are under 9 px on screen at 1366 px.
 
-For (4) the on-screen size of a tick label is its size in points at drawing time, times the
-PNG's resolution (its pHYs chunk, which matplotlib writes from the figure's dpi) over 72, times
-the shown width over the image's natural width. The size in points is read from a PNG text
-chunk ``magcal:tick_label_pt`` where the figure carries one; otherwise matplotlib's default
-tick label size (``xtick.labelsize`` at ``font.size``, 10 pt) is assumed and the finding says
-so: figures drawn with smaller ticks (``fontsize=8``) are then smaller than reported.
+For (4) the on-screen size of a tick label, in CSS px, is
+
+    px = pt * dpi / 72 * shown / natural
+
+with ``pt`` its size in points at drawing time, read from the PNG's text chunk
+``magcal:tick_label_pt`` (written by ``magcal_lite.plotting``'s PNG formatter: the smallest
+tick label measured on the drawn figure's axes, or a diagram's smallest text), ``dpi`` the PNG's
+resolution (its pHYs chunk, which matplotlib writes from the figure's dpi), so that
+``pt * dpi / 72`` is the label's height in the image's pixels, and ``shown / natural`` the width
+the page shows the image at (CSS px at 1366 px) over its width in pixels. A PNG figure without
+the record, or without a resolution, is itself a finding: nothing is assumed.
 
 The rules are measured by ``python tools/layout_audit.py``; ``tests/test_browser.py`` fails on
 those listed in its ``ENFORCED_LAYOUT_RULES`` (all four).
@@ -26,7 +31,6 @@ from urllib.parse import unquote, urlsplit
 
 RULES = ("wide-math", "scrolling-code", "page-scrolls-sideways", "small-figure-text")
 MIN_TICK_PX = 9.0
-DEFAULT_TICK_PT = 10.0  # matplotlib's xtick.labelsize "medium" at its default font.size of 10 pt
 TICK_PT_KEY = "magcal:tick_label_pt"
 
 
@@ -128,28 +132,44 @@ def png_facts(path: pathlib.Path) -> tuple[float | None, float | None]:
     return dpi, tick_pt
 
 
+def tick_px(figure: dict, page_file: pathlib.Path) -> tuple[pathlib.Path, float | None, str | None] | None:
+    """(PNG path, tick labels' px on screen, why they cannot be measured) of one shown figure.
+
+    None for an image that is not a local PNG (or not laid out); px is None when the PNG lacks
+    its resolution or its tick size record, and the reason says which.
+    """
+    src = figure["src"] or ""
+    if not figure["natural"] or not figure["shown"] or urlsplit(src).scheme:
+        return None
+    path = (page_file.parent / unquote(urlsplit(src).path)).resolve()
+    if path.suffix.lower() != ".png" or not path.is_file():
+        return None
+    dpi, tick_pt = png_facts(path)
+    if dpi is None or tick_pt is None:
+        missing = " and ".join(
+            name for name, value in (("a resolution (pHYs)", dpi), (f"a {TICK_PT_KEY} record", tick_pt))
+            if value is None)
+        return path, None, f"the PNG has no {missing}: its tick labels cannot be measured"
+    return path, tick_pt * dpi / 72 * figure["shown"] / figure["natural"], None
+
+
 def figure_findings(figures: list[dict], page_file: pathlib.Path) -> list[Finding]:
-    """Figures whose tick labels are under MIN_TICK_PX on screen."""
+    """Figures whose tick labels are under MIN_TICK_PX on screen, or cannot be measured."""
     out = []
     for figure in figures:
-        src = figure["src"] or ""
-        if not figure["natural"] or not figure["shown"] or urlsplit(src).scheme:
+        measured = tick_px(figure, page_file)
+        if measured is None:
             continue
-        path = (page_file.parent / unquote(urlsplit(src).path)).resolve()
-        if path.suffix.lower() != ".png" or not path.is_file():
-            continue
-        dpi, tick_pt = png_facts(path)
-        if dpi is None:
-            continue
-        assumed = tick_pt is None
-        tick_pt = DEFAULT_TICK_PT if assumed else tick_pt
-        scale = figure["shown"] / figure["natural"]
-        px = tick_pt * dpi / 72 * scale
-        if px < MIN_TICK_PX:
-            source = "assumed matplotlib default" if assumed else "from the PNG"
+        path, px, why = measured
+        where = f"figure {path.name} ({figure['alt']!r})"
+        if px is None:
+            out.append(Finding("small-figure-text", where, why or ""))
+        elif px < MIN_TICK_PX:
+            dpi, tick_pt = png_facts(path)
+            scale = figure["shown"] / figure["natural"]
             out.append(Finding(
-                "small-figure-text", f"figure {path.name} ({figure['alt']!r})",
-                f"tick labels {px:.1f} px on screen ({tick_pt:g} pt {source}, drawn at {dpi:.0f} dpi, "
+                "small-figure-text", where,
+                f"tick labels {px:.1f} px on screen ({tick_pt:g} pt drawn at {dpi:.0f} dpi, "
                 f"{figure['natural']} px shown at {figure['shown']:.0f} px = {100 * scale:.0f} %)"))
     return out
 

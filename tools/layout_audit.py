@@ -1,7 +1,7 @@
 """How the built book fits its column (``make audit``): per page, every display equation wider
 than the column at 1366 px, every code block and output that scrolls sideways at 1366 px, the
 page if it scrolls sideways at 390 px, and every figure whose tick labels are under 9 px on
-screen at 1366 px. The measurements are those of tests/layout_audit.py, which says how each is
+screen at 1366 px (and each page's smallest tick label, px). The measurements are those of tests/layout_audit.py, which says how each is
 taken.
 
 Usage::
@@ -26,7 +26,8 @@ import book_browser as bb  # noqa: E402  (the browser helpers live beside the te
 import layout_audit as la  # noqa: E402
 
 
-def audit(pages: list[str]) -> dict[str, list[la.Finding] | BaseException]:
+def audit(pages: list[str], smallest: dict[str, float | None]) -> dict[str, list[la.Finding] | BaseException]:
+    """The findings of every page; ``smallest`` receives each page's smallest tick label (px)."""
     rules = set(la.RULES)
     with bb.serve_book() as base_url:
 
@@ -34,6 +35,9 @@ def audit(pages: list[str]) -> dict[str, list[la.Finding] | BaseException]:
             log = bb.PageLog()
             page = await bb.open_page(context, bb.page_url(base_url, rel), log)
             found = await la.measure_desktop(page, bb.ROOT / rel, rules)
+            sizes = [m[1] for f in await page.evaluate(la.FIGURES)
+                     if (m := la.tick_px(f, bb.ROOT / rel)) and m[1] is not None]
+            smallest[rel] = min(sizes) if sizes else None
             await page.set_viewport_size(bb.PHONE)
             await page.wait_for_timeout(300)
             found += await la.measure_phone(page, rules)
@@ -55,7 +59,8 @@ def main(argv: list[str]) -> int:
     if bb.chromium_path() is None:
         print(bb.CHROMIUM_MISSING, file=sys.stderr)
         return 1
-    results = audit(pages)
+    smallest: dict[str, float | None] = {}
+    results = audit(pages, smallest)
     counts: dict[str, Counter] = {}
     total = 0
     for rel in pages:
@@ -77,6 +82,10 @@ def main(argv: list[str]) -> int:
         print(f"  {rel:<{width}}  " + "  ".join(f"{count[rule]:>{len(rule)}}" for rule in la.RULES))
     overall = sum(counts.values(), Counter())
     print(f"  {'all pages':<{width}}  " + "  ".join(f"{overall[rule]:>{len(rule)}}" for rule in la.RULES))
+    print("\nSmallest tick label on screen at 1366 px (px; pages with figures):")
+    for rel in pages:
+        if smallest.get(rel) is not None:
+            print(f"  {rel:<{width}}  {smallest[rel]:5.1f}")
     if args.json:
         args.json.write_text(json.dumps(
             {rel: [vars(f) for f in r] if not isinstance(r, BaseException) else str(r)

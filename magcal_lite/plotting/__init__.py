@@ -4,6 +4,7 @@ styling. Every function returns the matplotlib ``Figure`` it drew; axes carry un
 The figures of the first two chapters are importable from here directly.
 """
 
+from magcal_lite.plotting import _display
 from magcal_lite.plotting.sensors_field import (
     plot_correction_residuals,
     plot_dipole_components,
@@ -19,3 +20,5 @@ __all__ = [
     "plot_field_comparison",
     "plot_heading_errors",
 ]
+
+_display.register()  # in a page's kernel: every figure's PNG records its tick label size
