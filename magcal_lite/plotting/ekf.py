@@ -45,21 +45,33 @@ def _track(value: ArrayLike, name: str, n: int, width: int = 6) -> NDArray[np.fl
     return arr
 
 
-def plot_attitude_runs(t_s: ArrayLike, runs: Mapping[str, ArrayLike]) -> Figure:
-    """The six states of eq. 5.1 against time for several labelled runs (each (n, 6))."""
+MAX_PANELS = 4  # more panels than this do not fit the text column legibly
+
+
+def _states(states: Sequence[int], most: int = MAX_PANELS) -> list[int]:
+    idx = [int(j) for j in states]
+    if not idx or len(idx) > most or not set(idx) <= set(range(6)) or len(set(idx)) != len(idx):
+        raise ValueError(f"states must be 1 to {most} distinct state indices in 0 ... 5; got {list(states)}")
+    return idx
+
+
+def plot_attitude_runs(t_s: ArrayLike, runs: Mapping[str, ArrayLike], states: Sequence[int] = (0, 1, 2)) -> Figure:
+    """Some of the six states of eq. 5.1 (``states``, at most four, one panel each, stacked)
+    against time for several labelled runs (each (n, 6))."""
     t = _time(t_s)
+    idx = _states(states)
     if not isinstance(runs, Mapping) or not runs:
         raise ValueError("runs must be a non-empty mapping of label to (n, 6) state arrays")
     runs = {str(k): _track(v, f"runs[{k!r}]", t.size) for k, v in runs.items()}
-    fig, axes = plt.subplots(2, 3, figsize=(11, 5.2), sharex=True, layout="constrained")
-    for j, ax in enumerate(axes.flat):
+    fig, axes = plt.subplots(len(idx), 1, figsize=(7.4, 1.2 + 1.9 * len(idx)), sharex=True,
+                             layout="constrained", squeeze=False)
+    for ax, j in zip(axes[:, 0], idx):
         for label, x in runs.items():
             ax.plot(t, x[:, j], label=label)
         name, unit = STATE_LABELS[j]
         ax.set_ylabel(f"{name} [{unit}]")
-        if j >= 3:
-            ax.set_xlabel("time [s]")
-    axes.flat[0].legend(fontsize="small")
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[0, 0].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
@@ -70,11 +82,12 @@ def plot_filter_states(
     estimate: ArrayLike,
     innovations: ArrayLike,
     measured_states: Sequence[int] = (0, 1, 2, 3, 4, 5),
+    state: int = 0,
 ) -> Figure:
-    """The thesis's Figs 5.5-5.10 (or 5.12-5.17) in one grid: a row per state.
+    """One state of a filter's run in three panels: one of the thesis's Figs 5.5-5.10 (or 5.12-5.17).
 
-    Columns: measured and estimated state (with the truth); estimation error; innovation
-    (only for measured states).
+    Panels, side by side: measured and estimated state (with the truth); estimation error;
+    innovation (only for a measured state; an unmeasured one gets a panel saying so).
 
     Parameters
     ----------
@@ -85,34 +98,36 @@ def plot_filter_states(
     innovations : array_like, shape (n, len(measured_states))
     measured_states : sequence of int
         Which states the filter measured.
+    state : int
+        Which state to draw, 0 ... 5 (``STATE_LABELS``).
     """
     t = _time(t_s)
     idx = list(measured_states)
+    (j,) = _states([state], 1)
     truth = _track(truth, "truth", t.size)
     measured = _track(measured, "measured", t.size)
     estimate = _track(estimate, "estimate", t.size)
     innovations = _track(innovations, "innovations", t.size, len(idx))
-    fig, axes = plt.subplots(6, 3, figsize=(11, 12), sharex=True, layout="constrained")
-    for j in range(6):
-        name, unit = STATE_LABELS[j]
-        ax = axes[j, 0]
-        if j in idx:
-            ax.plot(t, measured[:, j], ".", ms=1.5, color="0.65", label="measured")
-        ax.plot(t, estimate[:, j], lw=1.0, color="C0", label="estimated")
-        ax.plot(t, truth[:, j], lw=1.0, ls="--", color="k", label="true")
-        ax.set_ylabel(f"{name} [{unit}]")
-        axes[j, 1].plot(t, estimate[:, j] - truth[:, j], lw=0.8, color="C3", label="estimated - true")
-        axes[j, 1].set_ylabel(f"error in {name} [{unit}]")
-        if j in idx:
-            axes[j, 2].plot(t, innovations[:, idx.index(j)], lw=0.6, color="C2", label="innovation")
-            axes[j, 2].set_ylabel(f"innovation {name} [{unit}]")
-        else:
-            axes[j, 2].set_ylabel(f"innovation {name} [{unit}]")
-            axes[j, 2].text(0.5, 0.5, "not measured", ha="center", va="center", transform=axes[j, 2].transAxes)
-            axes[j, 2].set_yticks([])  # an empty panel: no scale to read
-    axes[0, 0].legend(fontsize="small", markerscale=4)
-    for ax in axes[-1]:
+    fig, axes = plt.subplots(1, 3, figsize=(7.4, 2.9), sharex=True, layout="constrained")
+    name, unit = STATE_LABELS[j]
+    ax = axes[0]
+    if j in idx:
+        ax.plot(t, measured[:, j], ".", ms=1.5, color="0.65", label="measured")
+    ax.plot(t, estimate[:, j], lw=1.0, color="C0", label="estimated")
+    ax.plot(t, truth[:, j], lw=1.0, ls="--", color="k", label="true")
+    ax.set_ylabel(f"{name} [{unit}]")
+    ax.legend(fontsize="small", markerscale=4)
+    axes[1].plot(t, estimate[:, j] - truth[:, j], lw=0.8, color="C3", label="estimated - true")
+    axes[1].set_ylabel(f"error in {name} [{unit}]")
+    axes[2].set_ylabel(f"innovation {name} [{unit}]")
+    if j in idx:
+        axes[2].plot(t, innovations[:, idx.index(j)], lw=0.6, color="C2", label="innovation")
+    else:
+        axes[2].text(0.5, 0.5, "not measured", ha="center", va="center", transform=axes[2].transAxes)
+        axes[2].set_yticks([])  # an empty panel: no scale to read
+    for ax in axes:
         ax.set_xlabel("time [s]")
+        ax.xaxis.set_major_locator(plt.MaxNLocator(3))
     return fig
 
 
