@@ -19,7 +19,8 @@ V3 = np.column_stack([np.cos(np.radians(U)), np.sin(np.radians(U)), np.ones_like
 
 def _figures():
     return {
-        "clouds": plotting.plot_point_clouds({"a": V3, "b": 2 * V3}, unit="nT", radius=1.0),
+        "clouds": plotting.plot_point_clouds({"a": V3, "b": 2 * V3}, unit="nT", radius=1.0, view="xy"),
+        "clouds-3d": plotting.plot_point_clouds({"a": V3, "b": 2 * V3}, unit="nT", view="3d"),
         "residuals": plotting.plot_correction_residuals(U, {"x": 1 + U, "y": 2 + U}, unit="nT"),
         "dipole": plotting.plot_dipole_components(U, V3, unit="G"),
         "comparison": plotting.plot_field_comparison(U, {"a": V3, "b": V3 * 2}, {"b": U / 10}),
@@ -34,7 +35,7 @@ def figures():
     plt.close("all")
 
 
-@pytest.mark.parametrize("name", ["clouds", "residuals", "dipole", "comparison", "heading"])
+@pytest.mark.parametrize("name", ["clouds", "clouds-3d", "residuals", "dipole", "comparison", "heading"])
 def test_every_axis_is_labelled_with_a_unit(figures, name):
     for ax in figures[name].axes:
         for label in (ax.get_xlabel(), ax.get_ylabel()):
@@ -52,6 +53,8 @@ def test_figures_with_several_lines_have_a_legend(figures, name):
     [
         (lambda: plotting.plot_point_clouds({}, unit="nT"), "clouds"),
         (lambda: plotting.plot_point_clouds({"a": np.ones((4, 2))}, unit="nT"), "clouds"),
+        (lambda: plotting.plot_point_clouds({str(k): V3 for k in range(5)}, unit="nT"), "one to four"),
+        (lambda: plotting.plot_point_clouds({"a": V3}, unit="nT", view="xz"), "view"),
         (lambda: plotting.plot_correction_residuals(U, {"x": U[:-1]}, unit="nT"), "residuals"),
         (lambda: plotting.plot_dipole_components(U, V3[:, :2], unit="G"), "field"),
         (lambda: plotting.plot_dipole_components(U, V3 * np.nan, unit="G"), "field"),

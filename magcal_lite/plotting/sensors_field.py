@@ -24,35 +24,45 @@ __all__ = [
 ]
 
 
-def plot_point_clouds(clouds: Mapping[str, ArrayLike], unit: str, radius: float | None = None) -> Figure:
-    """Labelled clouds of field vectors (each (n, 3)), one row each: a 3-D view, and the x-y projection.
+def plot_point_clouds(
+    clouds: Mapping[str, ArrayLike], unit: str, radius: float | None = None, view: str = "3d"
+) -> Figure:
+    """Labelled clouds of field vectors (each (n, 3)), one panel each, two a row (at most four).
 
-    With ``radius``, the projection also shows the circle of that radius about the origin (the
-    true sphere's outline) and marks each cloud's mid-range centre. The figure is drawn for the
+    ``view="3d"`` draws each cloud in 3-D; ``view="xy"`` its projection on the x-y plane, where
+    ``radius`` adds the circle of that radius about the origin (the true sphere's outline) and
+    marks each cloud's mid-range centre. All panels share one scale. The figure is drawn for the
     book's text column (about 7.4 in wide), so that its labels keep matplotlib's default size.
     """
-    if not isinstance(clouds, Mapping) or not clouds:
-        raise ValueError("clouds must be a non-empty mapping of label to (n, 3) arrays")
+    if not isinstance(clouds, Mapping) or not clouds or len(clouds) > 4:
+        raise ValueError("clouds must be a mapping of one to four labels to (n, 3) arrays")
+    if view not in ("3d", "xy"):
+        raise ValueError(f"view must be '3d' or 'xy'; got {view!r}")
     clouds = {str(k): as_vectors(v, f"clouds[{k!r}]") for k, v in clouds.items()}
     if any(c.ndim != 2 for c in clouds.values()):
         raise ValueError("clouds must hold arrays of shape (n, 3)")
     n = len(clouds)
-    fig = plt.figure(figsize=(7.4, 3.4 * n), layout="constrained")
+    cols = min(n, 2)
+    rows = -(-n // cols)
+    fig = plt.figure(figsize=(7.4, 3.6 * rows), layout="constrained")
     everything = np.concatenate(list(clouds.values()))
     lim = np.abs(everything).max() * 1.05
     ticks = np.linspace(-lim, lim, 5)[1:-1]
     circle = np.linspace(0.0, 2 * np.pi, 200)
     for k, (label, cloud) in enumerate(clouds.items()):
         c = np.asarray(cloud)
-        ax = fig.add_subplot(n, 2, 2 * k + 1, projection="3d")
-        ax.scatter(c[:, 0], c[:, 1], c[:, 2], s=2, c=c[:, 2], cmap="viridis")
-        ax.set(xlim=(-lim, lim), ylim=(-lim, lim), zlim=(-lim, lim), xticks=ticks, yticks=ticks, zticks=ticks)
-        ax.set_title(label)
-        ax.set_xlabel(f"$m_x$ [{unit}]")
-        ax.set_ylabel(f"$m_y$ [{unit}]")
-        ax.set_zlabel(f"$m_z$ [{unit}]")
-        ax.set_box_aspect((1, 1, 1), zoom=0.85)
-        flat = fig.add_subplot(n, 2, 2 * k + 2)
+        if view == "3d":
+            ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
+            ax.scatter(c[:, 0], c[:, 1], c[:, 2], s=2, c=c[:, 2], cmap="viridis")
+            ax.set(xlim=(-lim, lim), ylim=(-lim, lim), zlim=(-lim, lim), xticks=ticks, yticks=ticks,
+                   zticks=ticks)
+            ax.set_title(label)
+            ax.set_xlabel(f"$m_x$ [{unit}]")
+            ax.set_ylabel(f"$m_y$ [{unit}]")
+            ax.set_zlabel(f"$m_z$ [{unit}]")
+            ax.set_box_aspect((1, 1, 1), zoom=0.85)
+            continue
+        flat = fig.add_subplot(rows, cols, k + 1)
         flat.scatter(c[:, 0], c[:, 1], s=1, color="C0", alpha=0.5, label="readings")
         if radius is not None:
             flat.plot(radius * np.cos(circle), radius * np.sin(circle), "k--", lw=1, label="true sphere")
