@@ -1,0 +1,116 @@
+"""The figures' text as the book's reader sees it: each PNG the pages show records the size of its
+smallest tick label, the layout rule reads that record (and fails a figure shown too small or
+without one), and no figure of the book has more than four panels."""
+
+from __future__ import annotations
+
+import base64
+import io
+import pathlib
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import layout_audit
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from magcal_lite.plotting import _display
+from magcal_lite.plotting import ekf as ekf_plots
+from magcal_lite.plotting import sensors_field
+
+
+@pytest.fixture(autouse=True)
+def _close():
+    yield
+    plt.close("all")
+
+
+def test_the_smallest_tick_label_is_measured_on_the_drawn_axes():
+    fig, (a, b) = plt.subplots(1, 2)
+    a.plot([0, 1], [0, 1])
+    b.plot([0, 1], [0, 1])
+    b.tick_params(axis="y", labelsize=6.5)
+    assert _display.smallest_tick_label_pt(fig) == 6.5
+    b.set_yticks([])                                   # a label that is not drawn does not count
+    assert _display.smallest_tick_label_pt(fig) == pytest.approx(plt.rcParams["font.size"])
+
+
+def test_a_figure_without_ticks_records_its_smallest_text():
+    fig, ax = plt.subplots()
+    ax.set_axis_off()
+    ax.text(0.5, 0.5, "box", fontsize=8.5)
+    ax.text(0.5, 0.2, "", fontsize=3)                  # empty text is not shown
+    assert _display.smallest_tick_label_pt(fig) == 8.5
+    with pytest.raises(TypeError, match="fig"):
+        _display.smallest_tick_label_pt(ax)
+
+
+def test_the_png_records_the_tick_size():
+    fig, ax = plt.subplots(dpi=80)
+    ax.plot([0, 1], [0, 1])
+    ax.tick_params(labelsize=7)
+    png = base64.b64decode(_display.figure_png(fig))
+    assert _display.png_text(png)[_display.TICK_PT_KEY] == "7"
+    assert _display.register(shell=None) is False     # not inside IPython: nothing registered
+
+
+def _synthetic_png(tmp_path: pathlib.Path, tick_pt: float | None, dpi: float = 100.0) -> pathlib.Path:
+    fig, ax = plt.subplots(figsize=(4, 3), dpi=dpi)
+    ax.plot([0, 1], [0, 1])
+    metadata = {layout_audit.TICK_PT_KEY: f"{tick_pt:g}"} if tick_pt is not None else {}
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi, metadata=metadata)
+    path = tmp_path / "figure.png"
+    path.write_bytes(buffer.getvalue())
+    return path
+
+
+def test_a_figure_with_5_pt_ticks_shown_at_half_size_is_a_finding(tmp_path):
+    path = _synthetic_png(tmp_path, 5.0)
+    page = tmp_path / "page.html"
+    dpi, tick_pt = layout_audit.png_facts(path)
+    assert dpi == pytest.approx(100.0, rel=1e-3) and tick_pt == 5.0
+    shown = {"src": path.name, "natural": 400, "shown": 200, "alt": "synthetic"}
+    (finding,) = layout_audit.figure_findings([shown], page)
+    assert finding.rule == "small-figure-text" and "3.5 px" in finding.detail   # 5 * 100/72 / 2
+    readable = dict(shown, shown=400)                                         # 6.9 px: still small
+    assert layout_audit.figure_findings([readable], page)
+    big = _synthetic_png(tmp_path, 10.0)                                      # 13.9 px at 100 %
+    assert not layout_audit.figure_findings([dict(readable, src=big.name)], page)
+
+
+def test_a_figure_without_a_record_is_a_finding(tmp_path):
+    path = _synthetic_png(tmp_path, None)
+    shown = {"src": path.name, "natural": 400, "shown": 400, "alt": "synthetic"}
+    (finding,) = layout_audit.figure_findings([shown], tmp_path / "page.html")
+    assert layout_audit.TICK_PT_KEY in finding.detail
+
+
+T = np.arange(20) * 2.5
+X = np.random.default_rng(0).normal(size=(20, 6))
+V3 = np.column_stack([np.cos(T), np.sin(T), np.ones_like(T)])
+
+
+@pytest.mark.parametrize("draw", [
+    lambda: ekf_plots.plot_attitude_runs(T, {"a": X, "b": 2 * X}, states=(0, 1, 2)),
+    lambda: ekf_plots.plot_attitude_runs(T, {"a": X}, states=(3, 4, 5)),
+    lambda: ekf_plots.plot_filter_states(T, X, X, X, X[:, 3:], measured_states=(3, 4, 5), state=0),
+    lambda: ekf_plots.plot_filter_states(T, X, X, X, X, state=5),
+    lambda: sensors_field.plot_point_clouds({str(k): V3 for k in range(4)}, unit="nT", view="3d"),
+    lambda: sensors_field.plot_point_clouds({str(k): V3 for k in range(4)}, unit="nT", view="xy"),
+], ids=["runs-angles", "runs-rates", "ekf2-phi", "ekf1-omega-z", "clouds-3d", "clouds-xy"])
+def test_split_figures_have_at_most_four_panels(draw):
+    fig = draw()
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert 1 <= len(panels) <= 4
+    assert _display.smallest_tick_label_pt(fig) >= 9.0      # drawn for the column: 1366 px shows them >= 9 px
+
+
+def test_the_split_figures_reject_what_does_not_fit():
+    with pytest.raises(ValueError, match="states"):
+        ekf_plots.plot_attitude_runs(T, {"a": X}, states=range(6))
+    with pytest.raises(ValueError, match="states"):
+        ekf_plots.plot_filter_states(T, X, X, X, X, state=6)
