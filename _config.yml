@@ -56,6 +56,8 @@ sphinx:
     single_page: _ext/
     accessibility: _ext/
     search_tweaks: _ext/
+    figure_links: _ext/
+    break_identifiers: _ext/
   extra_extensions:
     - sphinx_exercise
     - sphinx_proof

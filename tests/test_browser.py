@@ -47,8 +47,8 @@ RAW_TEX_DELIMITERS = ("\\(", "\\[", "$$")
 # The layout rules of tests/layout_audit.py that fail the test: all four. "scrolling-code" holds
 # because shown code is wrapped to the column (85 characters of code font at 1366 px, 82 in an
 # exercise's or a solution's box: tools/wrap_code_cells.py) and printed output is kept as short.
-# The figure rule reads the tick size from the PNG where a figure records it, and otherwise
-# assumes matplotlib's default (10 pt): it catches figures shown far smaller than drawn.
+# The figure rule reads each PNG's record of its smallest tick label (magcal_lite.plotting writes
+# it, measured on the drawn axes); a figure without the record is a finding itself.
 ENFORCED_LAYOUT_RULES: set[str] = {
     "wide-math", "scrolling-code", "page-scrolls-sideways", "small-figure-text"}
 
@@ -627,3 +627,97 @@ def test_search_works_from_file(browser: Browser | None) -> None:
     with _SyncOpen(browser, url, viewport=bb.DESKTOP) as opened:
         _check_kalman_results(_search(opened, "Kalman"), "from file://")
         assert not opened.log.errors, opened.log.errors
+
+
+# --- figures open their full-size image; the equations table on a phone -------------------------
+
+FIGURE_PAGE = "book/ekf_thesis_filters.html"
+
+FIRST_FIGURE = """() => {
+    const img = document.querySelector("main figure img");
+    if (!img) return null;
+    const link = img.closest("a");
+    const figure = img.closest("figure");
+    figure.setAttribute("tabindex", "-1");
+    figure.dataset.tabStart = "figure";
+    return {natural: img.naturalWidth, alt: img.getAttribute("alt"),
+            href: link ? link.getAttribute("href") : null,
+            only_child: link ? link.children.length === 1 : false};
+}"""
+
+
+def test_a_figure_opens_its_full_size_image(browser: Browser | None, base_url: str | None) -> None:
+    """A chapter's figure is a link, named by its alt text and reached by Tab with a visible focus
+    outline, to a PNG as wide as the image the page shows."""
+    if not PAGES:
+        pytest.fail(BOOK_MISSING)
+    with _SyncOpen(browser, base_url and bb.page_url(base_url, FIGURE_PAGE), viewport=bb.DESKTOP) as opened:
+        page = opened.page
+        figure = page.evaluate(FIRST_FIGURE)
+        assert figure, f"{FIGURE_PAGE} has no figure"
+        assert figure["href"], f"{FIGURE_PAGE}: the first figure's image is not a link"
+        assert figure["href"].endswith(".png") and figure["only_child"], figure
+        link = page.get_by_role("link", name=figure["alt"], exact=True)
+        expect(link).to_have_count(1)
+        page.focus('[data-tab-start="figure"]')
+        page.keyboard.press("Tab")
+        outline = page.evaluate("""() => {
+            const el = document.activeElement;
+            const style = getComputedStyle(el);
+            return {tag: el.tagName, href: el.getAttribute("href"), style: style.outlineStyle,
+                    width: parseFloat(style.outlineWidth)};
+        }""")
+        assert outline["tag"] == "A" and outline["href"] == figure["href"], (
+            f"Tab from the figure reaches {outline}, not its link")
+        assert outline["style"] != "none" and outline["width"] >= 2, f"no visible focus outline: {outline}"
+        full = page.evaluate("""async (href) => {
+            const img = new Image();
+            img.src = new URL(href, document.baseURI).href;
+            await img.decode();
+            return img.naturalWidth;
+        }""", figure["href"])
+        assert full == figure["natural"], f"{figure['href']} is {full} px wide, the shown image {figure['natural']} px"
+        assert not opened.log.errors, opened.log.errors
+
+
+EQUATIONS_PAGE = "book/equations.html"
+
+# Per table of the page: how far it scrolls sideways, and each code name broken inside a word
+# (a span.pre laid out on more than one line) or at a line end that is not after "." or "_".
+EQUATIONS_LAYOUT = """() => {
+    const out = {page: document.documentElement.scrollWidth - document.documentElement.clientWidth,
+                 scrolls: [], broken: [], names: 0};
+    document.querySelectorAll("main table").forEach((table) => {
+        for (let box = table; box && box.tagName !== "MAIN"; box = box.parentElement) {
+            if (box.scrollWidth > box.clientWidth + 1)
+                out.scrolls.push(`${box.tagName.toLowerCase()}.${box.className}: ${box.scrollWidth} px in ${box.clientWidth} px`);
+        }
+        table.querySelectorAll("code").forEach((code) => {
+            out.names += 1;
+            const spans = Array.from(code.querySelectorAll("span.pre"));
+            spans.forEach((span, k) => {
+                if (span.getClientRects().length > 1) out.broken.push(`${code.textContent} inside ${span.textContent}`);
+                const next = spans[k + 1];
+                if (next && next.getBoundingClientRect().top > span.getBoundingClientRect().top + 2
+                    && !/[._]$/.test(span.textContent))
+                    out.broken.push(`${code.textContent} after ${span.textContent}`);
+            });
+        });
+    });
+    return out;
+}"""
+
+
+def test_equations_table_reads_on_a_phone(browser: Browser | None, base_url: str | None) -> None:
+    """At 390 px the equations page does not scroll sideways, neither does its table in its box,
+    and no code name in it breaks except after a "." or a "_"."""
+    if not PAGES:
+        pytest.fail(BOOK_MISSING)
+    with _SyncOpen(browser, base_url and bb.page_url(base_url, EQUATIONS_PAGE), viewport=bb.PHONE) as opened:
+        page = opened.page
+        page.wait_for_timeout(RESIZE_SETTLE_MS)
+        layout = page.evaluate(EQUATIONS_LAYOUT)
+        assert layout["names"] > 10, f"{EQUATIONS_PAGE}: only {layout['names']} code names in its table"
+        assert layout["page"] <= 1, f"{EQUATIONS_PAGE} is {layout['page']} px wider than the phone"
+        assert not layout["scrolls"], "the table scrolls sideways: " + "; ".join(layout["scrolls"])
+        assert not layout["broken"], "names broken inside a word: " + "; ".join(layout["broken"][:10])
