@@ -15,7 +15,8 @@ tick label measured on the drawn figure's axes, or a diagram's smallest text), `
 resolution (its pHYs chunk, which matplotlib writes from the figure's dpi), so that
 ``pt * dpi / 72`` is the label's height in the image's pixels, and ``shown / natural`` the width
 the page shows the image at (CSS px at 1366 px) over its width in pixels. A PNG figure without
-the record, or without a resolution, is itself a finding: nothing is assumed.
+the record, or without a resolution, is itself a finding: nothing is assumed. Only the
+content's images count (Sphinx copies them to ``_images/``), not the theme's icons.
 
 The rules are measured by ``python tools/layout_audit.py``; ``tests/test_browser.py`` fails on
 those listed in its ``ENFORCED_LAYOUT_RULES`` (all four).
@@ -142,12 +143,12 @@ def tick_px(figure: dict, page_file: pathlib.Path) -> tuple[pathlib.Path, float 
     if not figure["natural"] or not figure["shown"] or urlsplit(src).scheme:
         return None
     path = (page_file.parent / unquote(urlsplit(src).path)).resolve()
-    if path.suffix.lower() != ".png" or not path.is_file():
-        return None
+    if path.suffix.lower() != ".png" or not path.is_file() or path.parent.name != "_images":
+        return None  # not a figure of the content (the theme's icons live in _static/)
     dpi, tick_pt = png_facts(path)
     if dpi is None or tick_pt is None:
-        missing = " and ".join(
-            name for name, value in (("a resolution (pHYs)", dpi), (f"a {TICK_PT_KEY} record", tick_pt))
+        missing = " and no ".join(
+            name for name, value in (("resolution (pHYs)", dpi), (f"{TICK_PT_KEY} record", tick_pt))
             if value is None)
         return path, None, f"the PNG has no {missing}: its tick labels cannot be measured"
     return path, tick_pt * dpi / 72 * figure["shown"] / figure["natural"], None

@@ -57,13 +57,16 @@ def test_the_png_records_the_tick_size():
     assert _display.register(shell=None) is False     # not inside IPython: nothing registered
 
 
-def _synthetic_png(tmp_path: pathlib.Path, tick_pt: float | None, dpi: float = 100.0) -> pathlib.Path:
+def _synthetic_png(tmp_path: pathlib.Path, tick_pt: float | None, dpi: float = 100.0,
+                   name: str = "figure.png") -> pathlib.Path:
+    """A figure's PNG where the built book keeps them (``_images/`` beside the page)."""
     fig, ax = plt.subplots(figsize=(4, 3), dpi=dpi)
     ax.plot([0, 1], [0, 1])
     metadata = {layout_audit.TICK_PT_KEY: f"{tick_pt:g}"} if tick_pt is not None else {}
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi, metadata=metadata)
-    path = tmp_path / "figure.png"
+    path = tmp_path / "_images" / name
+    path.parent.mkdir(exist_ok=True)
     path.write_bytes(buffer.getvalue())
     return path
 
@@ -73,20 +76,24 @@ def test_a_figure_with_5_pt_ticks_shown_at_half_size_is_a_finding(tmp_path):
     page = tmp_path / "page.html"
     dpi, tick_pt = layout_audit.png_facts(path)
     assert dpi == pytest.approx(100.0, rel=1e-3) and tick_pt == 5.0
-    shown = {"src": path.name, "natural": 400, "shown": 200, "alt": "synthetic"}
+    shown = {"src": f"_images/{path.name}", "natural": 400, "shown": 200, "alt": "synthetic"}
     (finding,) = layout_audit.figure_findings([shown], page)
     assert finding.rule == "small-figure-text" and "3.5 px" in finding.detail   # 5 * 100/72 / 2
     readable = dict(shown, shown=400)                                         # 6.9 px: still small
     assert layout_audit.figure_findings([readable], page)
-    big = _synthetic_png(tmp_path, 10.0)                                      # 13.9 px at 100 %
-    assert not layout_audit.figure_findings([dict(readable, src=big.name)], page)
+    big = _synthetic_png(tmp_path, 10.0, name="big.png")  # 13.9 px at 100 %
+    assert not layout_audit.figure_findings([dict(readable, src=f"_images/{big.name}")], page)
 
 
 def test_a_figure_without_a_record_is_a_finding(tmp_path):
     path = _synthetic_png(tmp_path, None)
-    shown = {"src": path.name, "natural": 400, "shown": 400, "alt": "synthetic"}
+    shown = {"src": f"_images/{path.name}", "natural": 400, "shown": 400, "alt": "synthetic"}
     (finding,) = layout_audit.figure_findings([shown], tmp_path / "page.html")
     assert layout_audit.TICK_PT_KEY in finding.detail
+    icon = tmp_path / "_static" / "minus.png"                 # a theme's icon is not a figure
+    icon.parent.mkdir()
+    icon.write_bytes(path.read_bytes())
+    assert not layout_audit.figure_findings([dict(shown, src="_static/minus.png")], tmp_path / "page.html")
 
 
 T = np.arange(20) * 2.5

@@ -45,7 +45,7 @@ def plot_bias_summary(summaries: Mapping[str, object], true_bias_G: ArrayLike, c
     if not isinstance(summaries, Mapping) or not summaries:
         raise ValueError("summaries must be a non-empty mapping of method name to MethodSummary")
     b, crlb = _three(true_bias_G, "true_bias_G"), _three(crlb_sd_G, "crlb_sd_G")
-    fig, axes = plt.subplots(1, 3, figsize=(10, 3.4), sharey=False)
+    fig, axes = plt.subplots(1, 3, figsize=(7.4, 3.4), sharey=False)  # drawn for the text column
     names = list(summaries)
     for i, ax in enumerate(axes):
         ax.axhspan(-crlb[i], crlb[i], color="0.85", label="CRLB $\\pm 1\\sigma$")
@@ -56,7 +56,7 @@ def plot_bias_summary(summaries: Mapping[str, object], true_bias_G: ArrayLike, c
             ax.errorbar([j], [s.mean[i] - b[i]], yerr=[s.sd[i]], fmt="o", capsize=4,
                         label="attitude known" if name == "truth" else name)
         ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_xticks(range(len(names)), ["known" if n == "truth" else n for n in names], rotation=30, fontsize=8)
+        ax.set_xticks(range(len(names)), ["known" if n == "truth" else n for n in names], rotation=30, fontsize=9)
         ax.set_title(_AXES[i])
         ax.set_ylabel("estimate - true bias [G]")
     axes[0].legend(fontsize=7, loc="best")

@@ -207,7 +207,7 @@ def plot_bias_estimates(estimates: Mapping[str, ArrayLike], true_bias: ArrayLike
         if arr.ndim != 2 or arr.shape[1] != 3:
             raise ValueError(f"estimates[{k!r}] must have shape (N, 3); got {arr.shape}")
         est[str(k)] = arr
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.8), layout="constrained")
+    fig, axes = plt.subplots(1, 3, figsize=(7.4, 3.6), layout="constrained")  # for the text column
     names = list(est)
     for j, ax in enumerate(axes):
         ax.boxplot([est[k][:, j] - truth[j] for k in names], showfliers=False)

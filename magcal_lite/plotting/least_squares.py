@@ -68,7 +68,7 @@ def plot_bias_monte_carlo(estimates: Mapping[str, ArrayLike], truth: ArrayLike, 
     sd = as_vectors(bound_sd, "bound_sd")
     if truth.shape != (3,) or sd.shape != (3,) or np.any(sd <= 0):
         raise ValueError("truth and bound_sd must have shape (3,), bound_sd positive")
-    fig, axes = plt.subplots(1, 3, figsize=(11.0, 3.4))
+    fig, axes = plt.subplots(1, 3, figsize=(7.4, 3.0))  # drawn for the text column
     for k, ax in enumerate(axes):
         grid = truth[k] + sd[k] * np.linspace(-4.5, 4.5, 200)
         for j, (label, v) in enumerate(est.items()):
@@ -78,8 +78,8 @@ def plot_bias_monte_carlo(estimates: Mapping[str, ArrayLike], truth: ArrayLike, 
         ax.axvline(truth[k], color="k", ls=":", lw=1)
         ax.set_xlabel(f"$\\hat b_{_AXES[k]}$ [{unit}]")
         ax.set_ylabel(f"density [1/{unit}]")
-        ax.tick_params(labelsize=7)
-        ax.xaxis.set_major_locator(MaxNLocator(4))
+        ax.tick_params(labelsize=9)
+        ax.xaxis.set_major_locator(MaxNLocator(3))
     axes[0].legend(fontsize=7)
     fig.tight_layout()
     return fig
