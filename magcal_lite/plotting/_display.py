@@ -11,11 +11,15 @@ PNG formatter of matplotlib figures, in place of the inline backend's own.
 from __future__ import annotations
 
 import base64
-import importlib
+import functools
+import io
 import struct
+import sys
 from typing import Any
 
 import matplotlib
+import matplotlib.pyplot as plt
+from matplotlib.backend_bases import FigureCanvasBase
 from matplotlib.figure import Figure
 from matplotlib.text import Text
 
@@ -59,50 +63,62 @@ def smallest_tick_label_pt(fig: Figure) -> float | None:
     return float(min(sizes)) if sizes else None
 
 
-def figure_png(fig: Figure, **kwargs: Any) -> str | None:
+def _inline_options(shell: Any) -> dict[str, Any]:
+    """The inline backend's ``print_figure_kwargs`` in ``shell``, if it has one configured."""
+    for configurable in getattr(shell, "configurables", ()):
+        if type(configurable).__name__ == "InlineBackend":
+            return dict(getattr(configurable, "print_figure_kwargs", {}) or {})
+    return {}
+
+
+def figure_png(fig: Figure, shell: Any = None, **kwargs: Any) -> str | None:
     """``fig`` as a base64 PNG (what IPython's PNG formatter returns) that records its tick size.
 
-    Drawn as the inline backend draws it (its ``print_figure_kwargs``, ``bbox_inches="tight"`` by
-    default), with ``magcal:tick_label_pt`` = :func:`smallest_tick_label_pt` among the PNG's text
-    chunks. None for an empty figure, as the inline backend.
+    Drawn as the inline backend draws it (the figure's dpi and colours, ``shell``'s inline
+    ``print_figure_kwargs``, ``bbox_inches="tight"`` by default), with ``magcal:tick_label_pt`` =
+    :func:`smallest_tick_label_pt` among the PNG's text chunks. None for an empty figure, as the
+    inline backend.
     """
-    from IPython.core.pylabtools import print_figure
-
-    options: dict[str, Any] = {"bbox_inches": "tight"}
-    try:
-        from matplotlib_inline.config import InlineBackend
-
-        options.update(InlineBackend.instance().print_figure_kwargs)
-    except ImportError:  # pragma: no cover - ipykernel always brings matplotlib-inline
-        pass
+    if not fig.axes and not fig.lines:
+        return None
+    options: dict[str, Any] = {"format": "png", "facecolor": fig.get_facecolor(),
+                               "edgecolor": fig.get_edgecolor(), "dpi": fig.dpi,
+                               "bbox_inches": "tight"}
+    options.update(_inline_options(shell))
     options.update(kwargs)
     metadata = dict(options.pop("metadata", None) or {})
     pt = smallest_tick_label_pt(fig)
     if pt is not None:
         metadata[TICK_PT_KEY] = f"{pt:g}"
-    data = print_figure(fig, "png", metadata=metadata, **options)
-    if data is None:
-        return None
-    return base64.b64encode(data).decode("ascii") if isinstance(data, bytes) else data
+    buffer = io.BytesIO()
+    if fig.canvas is None:  # pragma: no cover - a figure made outside pyplot
+        FigureCanvasBase(fig)
+    fig.canvas.print_figure(buffer, metadata=metadata, **options)
+    return base64.b64encode(buffer.getvalue()).decode("ascii")
+
+
+def _running_shell() -> Any:
+    """The IPython shell this code runs in (a page's kernel), or None: IPython is not imported
+    here, only asked, when it is loaded already."""
+    ipython = sys.modules.get("IPython")
+    return ipython.get_ipython() if ipython is not None else None
 
 
 def register(shell: Any = None) -> bool:
     """Make ``shell`` (the running IPython, by default) show figures through :func:`figure_png`.
 
     The inline backend installs its own PNG formatter when it is first loaded, so it is loaded
-    first. Returns False outside IPython (a script or a test: nothing to register).
+    first (as pyplot loads it for the first figure). Returns False outside IPython (a script or
+    a test: nothing to register).
     """
-    if shell is None:
-        try:
-            from IPython import get_ipython
-        except ImportError:  # pragma: no cover
-            return False
-        shell = get_ipython()
+    shell = shell if shell is not None else _running_shell()
     if shell is None or not hasattr(shell, "display_formatter"):
         return False
-    if matplotlib.get_backend(auto_select=False) in _INLINE:
-        importlib.import_module("matplotlib_inline.backend_inline")
-    shell.display_formatter.formatters["image/png"].for_type(Figure, figure_png)
+    backend = matplotlib.get_backend(auto_select=False)
+    if backend in _INLINE and "matplotlib_inline.backend_inline" not in sys.modules:
+        plt.switch_backend(backend)
+    shell.display_formatter.formatters["image/png"].for_type(
+        Figure, functools.partial(figure_png, shell=shell))
     return True
 
 
