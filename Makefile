@@ -64,10 +64,11 @@ check: venv
 	@bash tools/test.sh check
 
 # What the tests need first (fails at once, saying what to run, where it cannot install it), then
-# ruff; then (tools/test.sh) nbval over the generated notebooks on both cores, keeping each page's
-# outputs; then two lanes, one per core: the strict book build (from those outputs), the single-page
-# build, and Chromium's print of the PDF beside the tests of the built book (browser, PDF, table of
-# contents) in one; the package's and exercises' tests and the doctests in the other.
+# ruff; then (tools/test.sh) two lanes, one per core, each starting with half of nbval over the
+# generated notebooks (keeping each page's outputs). The lane whose half ends first goes on with the
+# package's and exercises' tests and the doctests; the other, once both halves have ended, with the
+# strict book build (from those outputs), the single-page build, and Chromium's print of the PDF
+# beside the tests of the built book (browser, PDF, table of contents).
 # pytest's exit code 5 means it collected nothing: that is a failure.
 test: prerequisites venv
 	@bash tools/test.sh
