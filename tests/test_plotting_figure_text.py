@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import layout_audit
 import matplotlib.pyplot as plt
 import numpy as np
+import PIL.Image
 import pytest
 
 from magcal_lite.plotting import _display
@@ -55,6 +56,15 @@ def test_the_png_records_the_tick_size():
     png = base64.b64decode(_display.figure_png(fig))
     assert _display.png_text(png)[_display.TICK_PT_KEY] == "7"
     assert _display.register(shell=None) is False     # not inside IPython: nothing registered
+    # The record is a well-formed chunk (Pillow checks its CRC) of the same picture that the
+    # figure prints without it, at its resolution.
+    plain = io.BytesIO()
+    fig.canvas.print_figure(plain, format="png", dpi=fig.dpi, facecolor=fig.get_facecolor(),
+                            edgecolor=fig.get_edgecolor(), bbox_inches="tight")
+    with PIL.Image.open(io.BytesIO(png)) as ours, PIL.Image.open(plain) as theirs:
+        ours.load()
+        assert ours.size == theirs.size and ours.tobytes() == theirs.convert(ours.mode).tobytes()
+        assert round(ours.info["dpi"][0]) == 80
 
 
 def _synthetic_png(tmp_path: pathlib.Path, tick_pt: float | None, dpi: float = 100.0,

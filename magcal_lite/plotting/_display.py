@@ -15,6 +15,7 @@ import functools
 import io
 import struct
 import sys
+import zlib
 from typing import Any
 
 import matplotlib
@@ -48,6 +49,11 @@ def smallest_tick_label_pt(fig: Figure) -> float | None:
     if not isinstance(fig, Figure):
         raise TypeError(f"fig must be a matplotlib Figure; got {type(fig).__name__}")
     fig.draw_without_rendering()
+    return _smallest_drawn_label_pt(fig)
+
+
+def _smallest_drawn_label_pt(fig: Figure) -> float | None:
+    """:func:`smallest_tick_label_pt` of a figure drawn already (its last draw's labels)."""
     sizes = []
     for ax in fig.get_axes():
         if not ax.get_visible() or not ax.axison:
@@ -86,15 +92,25 @@ def figure_png(fig: Figure, shell: Any = None, **kwargs: Any) -> str | None:
                                "bbox_inches": "tight"}
     options.update(_inline_options(shell))
     options.update(kwargs)
-    metadata = dict(options.pop("metadata", None) or {})
-    pt = smallest_tick_label_pt(fig)
-    if pt is not None:
-        metadata[TICK_PT_KEY] = f"{pt:g}"
     buffer = io.BytesIO()
     if fig.canvas is None:  # pragma: no cover - a figure made outside pyplot
         FigureCanvasBase(fig)
-    fig.canvas.print_figure(buffer, metadata=metadata, **options)
-    return base64.b64encode(buffer.getvalue()).decode("ascii")
+    fig.canvas.print_figure(buffer, **options)
+    # The print drew the figure: its labels are read from that draw, not from one more.
+    pt = _smallest_drawn_label_pt(fig)
+    png = buffer.getvalue()
+    if pt is not None:
+        png = _with_text_chunk(png, TICK_PT_KEY, f"{pt:g}")
+    return base64.b64encode(png).decode("ascii")
+
+
+def _with_text_chunk(png: bytes, key: str, value: str) -> bytes:
+    """``png`` with a tEXt chunk ``key``: ``value`` (Latin-1) right after its header chunk."""
+    body = key.encode("latin-1") + b"\x00" + value.encode("latin-1")
+    chunk = struct.pack(">I", len(body)) + b"tEXt" + body
+    chunk += struct.pack(">I", zlib.crc32(b"tEXt" + body))
+    end_of_header = 8 + 12 + struct.unpack(">I", png[8:12])[0]
+    return png[:end_of_header] + chunk + png[end_of_header:]
 
 
 def _running_shell() -> Any:
