@@ -129,5 +129,24 @@ def test_split_figures_have_at_most_four_panels(draw):
 def test_the_split_figures_reject_what_does_not_fit():
     with pytest.raises(ValueError, match="states"):
         ekf_plots.plot_attitude_runs(T, {"a": X}, states=range(6))
-    with pytest.raises(ValueError, match="states"):
+    with pytest.raises(ValueError, match="state must be a state index"):
         ekf_plots.plot_filter_states(T, X, X, X, X, state=6)
+
+
+def test_the_split_figures_name_a_bad_state_argument():
+    t = np.arange(5.0)
+    x = np.zeros((5, 6))
+    run = (t, x, x, x, np.zeros((5, 6)))
+    for state, error, named in ((1.7, TypeError, "state"), (True, TypeError, "state"),
+                                ("2", TypeError, "state"), (None, TypeError, "state"),
+                                (6, ValueError, "state"), (-1, ValueError, "state")):
+        with pytest.raises(error, match=named):
+            ekf_plots.plot_filter_states(*run, state=state)
+    for bad, error in (((7,), ValueError), ((0, 0), ValueError), ("012", TypeError)):
+        with pytest.raises(error, match="measured_states"):
+            ekf_plots.plot_filter_states(*run, measured_states=bad, state=0)
+    for states, error in (("012", TypeError), ((0.5, 1.2), TypeError), ([2.9], TypeError),
+                          (3, TypeError), (None, TypeError), ((0, 1, 2, 3, 4), ValueError)):
+        with pytest.raises(error, match="states"):
+            ekf_plots.plot_attitude_runs(t, {"run": x}, states=states)
+    plt.close("all")

@@ -48,10 +48,20 @@ def _track(value: ArrayLike, name: str, n: int, width: int = 6) -> NDArray[np.fl
 MAX_PANELS = 4  # more panels than this do not fit the text column legibly
 
 
-def _states(states: Sequence[int], most: int = MAX_PANELS) -> list[int]:
-    idx = [int(j) for j in states]
-    if not idx or len(idx) > most or not set(idx) <= set(range(6)) or len(set(idx)) != len(idx):
-        raise ValueError(f"states must be 1 to {most} distinct state indices in 0 ... 5; got {list(states)}")
+def _state_index(value: object, name: str) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an integer state index, 0 ... 5; got {value!r}")
+    if not 0 <= value <= 5:
+        raise ValueError(f"{name} must be a state index, 0 ... 5; got {value}")
+    return int(value)
+
+
+def _states(states: Sequence[int], most: int = MAX_PANELS, name: str = "states") -> list[int]:
+    if isinstance(states, (str, bytes)) or not isinstance(states, Sequence | np.ndarray):
+        raise TypeError(f"{name} must be a sequence of state indices, 0 ... 5; got {states!r}")
+    idx = [_state_index(j, f"{name}[{i}]") for i, j in enumerate(states)]
+    if not idx or len(idx) > most or len(set(idx)) != len(idx):
+        raise ValueError(f"{name} must be 1 to {most} distinct state indices; got {idx}")
     return idx
 
 
@@ -102,8 +112,8 @@ def plot_filter_states(
         Which state to draw, 0 ... 5 (``STATE_LABELS``).
     """
     t = _time(t_s)
-    idx = list(measured_states)
-    (j,) = _states([state], 1)
+    idx = _states(measured_states, 6, "measured_states")
+    j = _state_index(state, "state")
     truth = _track(truth, "truth", t.size)
     measured = _track(measured, "measured", t.size)
     estimate = _track(estimate, "estimate", t.size)
