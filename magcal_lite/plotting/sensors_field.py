@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import matplotlib.pyplot as plt
+from matplotlib.ticker import MaxNLocator
 import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
@@ -47,7 +48,8 @@ def plot_point_clouds(
     fig = plt.figure(figsize=(7.4, 3.6 * rows), layout="constrained")
     everything = np.concatenate(list(clouds.values()))
     lim = np.abs(everything).max() * 1.05
-    ticks = np.linspace(-lim, lim, 5)[1:-1]
+    ticks = MaxNLocator(nbins=4, symmetric=True).tick_values(-lim, lim)
+    ticks = ticks[np.abs(ticks) < lim]                    # round values inside the panel
     circle = np.linspace(0.0, 2 * np.pi, 200)
     for k, (label, cloud) in enumerate(clouds.items()):
         c = np.asarray(cloud)
@@ -57,9 +59,9 @@ def plot_point_clouds(
             ax.set(xlim=(-lim, lim), ylim=(-lim, lim), zlim=(-lim, lim), xticks=ticks, yticks=ticks,
                    zticks=ticks)
             ax.set_title(label)
-            ax.set_xlabel(f"$m_x$ [{unit}]")
-            ax.set_ylabel(f"$m_y$ [{unit}]")
-            ax.set_zlabel(f"$m_z$ [{unit}]")
+            ax.set_xlabel(f"$m_x$ [{unit}]", labelpad=12)
+            ax.set_ylabel(f"$m_y$ [{unit}]", labelpad=12)
+            ax.set_zlabel(f"$m_z$ [{unit}]", labelpad=12)
             ax.set_box_aspect((1, 1, 1), zoom=0.85)
             continue
         flat = fig.add_subplot(rows, cols, k + 1)
