@@ -164,7 +164,9 @@ AXE_RUN = """async ([tags, rules]) => {
     // colour) beside a copy for screen readers (mjx-assistive-mml): axe checks each formula's
     // container, not those. Walking them still costs axe a third of its time, so while it runs
     // each drawing is swapped for an empty box of the same size, and put back afterwards.
-    const drawings = Array.from(document.querySelectorAll("mjx-container > mjx-math"));
+    // A drawing with a link or a keyboard stop inside (\\href) stays, as axe may look into it.
+    const drawings = Array.from(document.querySelectorAll("mjx-container > mjx-math"))
+        .filter((math) => !math.querySelector("a[href], [tabindex]"));
     const boxes = drawings.map((math) => math.getBoundingClientRect());
     const standIns = drawings.map((math, i) => {
         const box = document.createElement("mjx-stand-in");
