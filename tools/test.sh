@@ -159,17 +159,20 @@ lane 1 "${HALF1[@]}" &
 pid1=$!
 lane 2 "${HALF2[@]}" &
 pid2=$!
+trap 'pkill -P $pid1; pkill -P $pid2; kill $pid1 $pid2 2>/dev/null; rm -rf "$LOGS"; exit 130' INT TERM
 rc1=0; wait "$pid1" || rc1=$?
 rc2=0; wait "$pid2" || rc2=$?
 nbval_rc=0; build_rc=0; run_rc=0
-for n in 1 2; do
+for n in 1 2; do   # a lane killed before it wrote its status counts as failed
+    [ -s "$LOGS/nbval-$n.status" ] || echo 1 > "$LOGS/nbval-$n.status"
     names="${HALF1[*]}"; [ "$n" -eq 2 ] && names="${HALF2[*]}"
     echo "=== nbval over half $n: $names (exit $(cat "$LOGS/nbval-$n.status"))"
-    cat "$LOGS/nbval-$n.log"
+    cat "$LOGS/nbval-$n.log" 2>/dev/null
     [ "$nbval_rc" -ne 0 ] || nbval_rc=$(cat "$LOGS/nbval-$n.status")
 done
 for n in 1 2; do
     rc=$rc1; [ "$n" -eq 2 ] && rc=$rc2
+    [ -s "$LOGS/lane-$n.kind" ] || { echo "=== lane $n ended before its second part (exit $rc)"; [ "$rc" -ne 0 ] || rc=1; run_rc=$rc; continue; }
     if [ "$(cat "$LOGS/lane-$n.kind")" = build ]; then
         echo "=== the book's build, the PDF and the tests of the built book (exit $rc)"; build_rc=$rc
     else
