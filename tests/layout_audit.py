@@ -30,9 +30,11 @@ from dataclasses import dataclass
 from typing import Any
 from urllib.parse import unquote, urlsplit
 
+from magcal_lite.plotting import _display
+
 RULES = ("wide-math", "scrolling-code", "page-scrolls-sideways", "small-figure-text")
 MIN_TICK_PX = 9.0
-TICK_PT_KEY = "magcal:tick_label_pt"
+TICK_PT_KEY = _display.TICK_PT_KEY  # what magcal_lite.plotting records in each PNG
 
 
 @dataclass(frozen=True)
@@ -113,24 +115,14 @@ FIGURES = """() => Array.from(document.querySelectorAll("main img"), (img) => ({
 def png_facts(path: pathlib.Path) -> tuple[float | None, float | None]:
     """(dpi from the pHYs chunk, tick label size in pt from the text chunk), each None if absent."""
     data = path.read_bytes()
-    if data[:8] != b"\x89PNG\r\n\x1a\n":
+    if data[:8] != _display.PNG_SIGNATURE:
         return None, None
-    dpi = tick_pt = None
-    at = 8
-    while at + 8 <= len(data):
-        (length,) = struct.unpack(">I", data[at:at + 4])
-        kind = data[at + 4:at + 8]
-        body = data[at + 8:at + 8 + length]
+    dpi = None
+    for kind, body in _display.png_chunks(data):
         if kind == b"pHYs" and len(body) == 9 and body[8] == 1:  # unit: metre
             dpi = struct.unpack(">I", body[:4])[0] * 0.0254
-        elif kind == b"tEXt" and b"\x00" in body:
-            key, _, value = body.partition(b"\x00")
-            if key.decode("latin-1") == TICK_PT_KEY:
-                tick_pt = float(value.decode("latin-1"))
-        elif kind == b"IEND":
-            break
-        at += 12 + length
-    return dpi, tick_pt
+    tick_pt = _display.png_text(data).get(TICK_PT_KEY)
+    return dpi, None if tick_pt is None else float(tick_pt)
 
 
 def tick_px(figure: dict, page_file: pathlib.Path) -> tuple[pathlib.Path, float | None, str | None] | None:

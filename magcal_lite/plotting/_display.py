@@ -16,6 +16,7 @@ import io
 import struct
 import sys
 import zlib
+from collections.abc import Iterator
 from typing import Any
 
 import matplotlib
@@ -138,18 +139,28 @@ def register(shell: Any = None) -> bool:
     return True
 
 
-def png_text(png: bytes) -> dict[str, str]:
-    """The tEXt chunks of a PNG, key to value (to check what a figure recorded)."""
-    if png[:8] != b"\x89PNG\r\n\x1a\n":
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def png_chunks(png: bytes) -> Iterator[tuple[bytes, bytes]]:
+    """The (type, data) chunks of a PNG, in order, up to its end chunk."""
+    if png[:8] != PNG_SIGNATURE:
         raise ValueError("png must be the bytes of a PNG file")
-    out, at = {}, 8
+    at = 8
     while at + 8 <= len(png):
         (length,) = struct.unpack(">I", png[at:at + 4])
         kind, body = png[at + 4:at + 8], png[at + 8:at + 8 + length]
+        if kind == b"IEND":
+            return
+        yield kind, body
+        at += 12 + length
+
+
+def png_text(png: bytes) -> dict[str, str]:
+    """The tEXt chunks of a PNG, key to value (to check what a figure recorded)."""
+    out = {}
+    for kind, body in png_chunks(png):
         if kind == b"tEXt" and b"\x00" in body:
             key, _, value = body.partition(b"\x00")
             out[key.decode("latin-1")] = value.decode("latin-1")
-        elif kind == b"IEND":
-            break
-        at += 12 + length
     return out
