@@ -80,11 +80,12 @@ lane() {
     PYTHONPATH=tools run_pytest "${NBVAL[@]}" "$@" > "$LOGS/nbval-$name.log" 2>&1 || rc=$?
     say "nbval over half $name ended (exit $rc)"
     echo "$rc" > "$LOGS/nbval-$name.status"
+    # Each lane writes its status before it tries the directory, so the lane that fails to
+    # make it knows that both halves have ended.
     if mkdir "$LOGS/first-half-done" 2>/dev/null; then
         echo run > "$LOGS/lane-$name.kind"
         lane_run > "$LOGS/lane-$name.log" 2>&1
     else
-        while [ ! -s "$LOGS/nbval-1.status" ] || [ ! -s "$LOGS/nbval-2.status" ]; do sleep 0.2; done
         echo build > "$LOGS/lane-$name.kind"
         lane_build > "$LOGS/lane-$name.log" 2>&1
     fi
