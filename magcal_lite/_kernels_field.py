@@ -8,7 +8,6 @@ reference they equal to rounding (tested to 1e-12).
 
 from __future__ import annotations
 
-
 import numpy as np
 from numba import njit
 
