@@ -58,6 +58,7 @@ sphinx:
     search_tweaks: _ext/
     figure_links: _ext/
     break_identifiers: _ext/
+    plain_tokens: _ext/
   extra_extensions:
     - sphinx_exercise
     - sphinx_proof
