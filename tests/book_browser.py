@@ -163,8 +163,9 @@ AXE_RUN = """async ([tags, rules]) => {
     // MathJax draws each formula as hundreds of elements (mjx-math, aria-hidden, in the text's
     // colour) beside a copy for screen readers (mjx-assistive-mml): axe checks each formula's
     // container, not those. Walking them still costs axe a third of its time, so while it runs
-    // each drawing is swapped for an empty box of the same size, and put back afterwards.
-    // A drawing with a link or a keyboard stop inside (\\href) stays, as axe may look into it.
+    // each drawing is swapped for an empty box of the same size, its copy for screen readers
+    // (clipped to a pixel) for a copy holding its text only, and both are put back afterwards.
+    // A formula with a link or a keyboard stop inside (\\href) stays, as axe may look into it.
     const drawings = Array.from(document.querySelectorAll("mjx-container > mjx-math"))
         .filter((math) => !math.querySelector("a[href], [tabindex]"));
     const boxes = drawings.map((math) => math.getBoundingClientRect());
@@ -174,7 +175,15 @@ AXE_RUN = """async ([tags, rules]) => {
             `height: ${boxes[i].height}px; vertical-align: ${getComputedStyle(math).verticalAlign}`;
         return box;
     });
+    const copies = drawings.map((math) => math.parentElement.querySelector(":scope > mjx-assistive-mml"));
+    const textCopies = copies.map((copy) => {
+        if (!copy) return null;
+        const text = copy.cloneNode(false);  // its attributes and its text, without the MathML
+        text.textContent = copy.textContent;
+        return text;
+    });
     drawings.forEach((math, i) => math.replaceWith(standIns[i]));
+    copies.forEach((copy, i) => copy && copy.replaceWith(textCopies[i]));
     const context = {include: [document], exclude: [["mjx-math"], ["mjx-assistive-mml"], ["mjx-stand-in"]]};
     try {
         const result = await axe.run(context, options);
@@ -184,6 +193,7 @@ AXE_RUN = """async ([tags, rules]) => {
         }));
     } finally {
         standIns.forEach((box, i) => box.replaceWith(drawings[i]));
+        textCopies.forEach((text, i) => text && text.replaceWith(copies[i]));
     }
 }"""
 

@@ -583,25 +583,37 @@ def test_dark_desktop_frame(browser: Browser | None, base_url: str | None) -> No
 STAND_IN_FAULTS = ("p, li { color: #aaa !important; } mjx-container[display=true] "
                    "{ overflow-x: auto !important; max-width: 40px !important; }")
 FAULTY_PAGE = "book/ekf.html"
+# One of those formulas gets a link inside its drawing (as \\href makes): it scrolls, but a
+# reader can Tab to the link, so axe must not report it; its drawing must stay while axe runs.
+PLANT_LINK = """() => {
+    const math = document.querySelector("mjx-container[display=true] > mjx-math");
+    math.parentElement.id = "formula-with-link";
+    math.prepend(Object.assign(document.createElement("a"), {href: "#", textContent: "x"}));
+}"""
+SWAPPABLE = """() => [document.querySelectorAll("mjx-container > mjx-math").length,
+    document.querySelectorAll("mjx-container > mjx-assistive-mml").length,
+    document.querySelectorAll("#formula-with-link > mjx-math > a[href]").length]"""
 
 
 def test_axe_finds_faults_beside_formulas_while_their_drawings_are_swapped_out(
         browser: Browser | None, base_url: str | None) -> None:
     """The swap in bb.AXE_RUN hides nothing from axe that it checks, and puts every formula
-    back: the faults above are found, and the page has as many drawn formulas after as before."""
+    back: the faults above are found, a scrolling formula with a link inside is not reported,
+    and the page has as many drawings and copies for screen readers after as before."""
     with _SyncOpen(browser, base_url and bb.page_url(base_url, FAULTY_PAGE),
                    viewport=bb.PHONE) as opened:
         page = opened.page
-        drawn = "() => document.querySelectorAll('mjx-container > mjx-math').length"
-        before = page.evaluate(drawn)
-        assert before > 0, f"{FAULTY_PAGE} has no formula to swap"
         page.add_style_tag(content=STAND_IN_FAULTS)
         page.evaluate("() => document.querySelectorAll('mjx-container').forEach("
                       "(el) => el.removeAttribute('tabindex'))")
+        page.evaluate(PLANT_LINK)
+        before = page.evaluate(SWAPPABLE)
+        assert before[0] > 1 and before[1] == before[0] and before[2] == 1, before
         page.evaluate(bb.axe_script().source)
-        found = {v["id"] for v in page.evaluate(bb.AXE_RUN, [bb.AXE_TAGS, None])}
-        assert {"color-contrast", "scrollable-region-focusable"} <= found, found
-        assert page.evaluate(drawn) == before and page.evaluate(STAND_INS_LEFT) == 0
+        found = {v["id"]: v["nodes"] for v in page.evaluate(bb.AXE_RUN, [bb.AXE_TAGS, None])}
+        assert {"color-contrast", "scrollable-region-focusable"} <= set(found), found
+        assert not any("formula-with-link" in node for node in found["scrollable-region-focusable"])
+        assert page.evaluate(SWAPPABLE) == before and page.evaluate(STAND_INS_LEFT) == 0
 
 
 # --- search ------------------------------------------------------------------------------------------
