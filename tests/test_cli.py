@@ -1,23 +1,52 @@
-"""The command line, run as a reader would: ``python -m magcal_lite compare ...`` in a subprocess."""
+"""The command line, ``python -m magcal_lite compare ...``.
+
+Two tests run it as a reader would, in a subprocess of its own (the full command, and its
+numbers against the harness run in this process); one runs the usage errors in a fresh
+interpreter, to see what they import. The others call its ``main`` here, with what it prints
+captured, which is what the subprocess prints, without starting an interpreter per call.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import subprocess
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
+from magcal_lite.__main__ import main
 
-def run(*args: str, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "magcal_lite", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+def run_subprocess(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "magcal_lite", *args], capture_output=True, text=True, timeout=300)
+
+
+@dataclass
+class Ran:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def run(*args: str) -> Ran:
+    """``main(args)`` in this process: its exit status (argparse's included) and what it printed."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exc:
+            code = exc.code
+    return Ran(code, out.getvalue(), err.getvalue())
 
 
 def test_compare_writes_json_and_figures(tmp_path):
     out = tmp_path / "figs"
     path = tmp_path / "r.json"
-    p = run("compare", "--trials", "3", "--seed", "4", "--table", "5.2", "--json", str(path), "--out", str(out))
+    p = run_subprocess("compare", "--trials", "3", "--seed", "4", "--table", "5.2", "--json", str(path), "--out", str(out))
     assert p.returncode == 0, p.stderr
     assert "Table 5.2" in p.stdout and "thesis mean" in p.stdout
     assert "compare:" not in p.stderr                     # no progress bar when stderr is not a terminal
@@ -80,13 +109,29 @@ def test_out_must_be_a_folder(tmp_path):
     assert p.returncode == 2 and "folder" in p.stderr
 
 
-def _run_in_process(args, tmp_path):
-    """Run main() in a fresh interpreter; report its exit code and whether the harness was imported."""
-    code = ("import sys\nfrom magcal_lite.__main__ import main\ntry:\n    code = main(sys.argv[1:])\n"
-            "except SystemExit as exc:\n    code = exc.code\n"
-            "print('EXIT', code, 'magcal_lite.comparison' in sys.modules, 'scipy' in sys.modules)")
-    p = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, cwd=tmp_path, timeout=300)
-    return p, p.stdout.strip().splitlines()[-1].split()
+# Each usage error of a list, in one fresh interpreter: its exit status, what it wrote to stderr,
+# and whether the harness or scipy had been imported by the time it ended.
+USAGE_ERRORS = """
+import contextlib, io, json, sys
+from magcal_lite.__main__ import main
+results = []
+for args in json.loads(sys.argv[1]):
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        try:
+            code = main(args)
+        except SystemExit as exc:
+            code = exc.code
+    results.append([code, err.getvalue(), "magcal_lite.comparison" in sys.modules, "scipy" in sys.modules])
+print(json.dumps(results))
+"""
+
+
+def _usage_errors_in_a_fresh_interpreter(cases: list[list[str]], tmp_path) -> list[list]:
+    p = subprocess.run([sys.executable, "-c", USAGE_ERRORS, json.dumps(cases)], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=300)
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout.strip().splitlines()[-1])
 
 
 def _bad_paths(tmp_path):
@@ -105,12 +150,13 @@ def _bad_paths(tmp_path):
 
 def test_every_output_path_is_refused_before_anything_runs(tmp_path):
     """A usage error: exit 2 with one line naming the path, before the harness (or scipy) is imported."""
-    for extra, message in _bad_paths(tmp_path):
-        args = ["compare", "--trials", "2", "--table", "5.2", *extra]
-        p, (_, code, harness, scipy) = _run_in_process(args, tmp_path)
-        assert code == "2" and harness == "False" and scipy == "False", (extra, p.stdout, p.stderr)
-        errors = [line for line in p.stderr.splitlines() if "error:" in line]
-        assert len(errors) == 1 and message in errors[0] and "Traceback" not in p.stderr, (extra, p.stderr)
+    cases = _bad_paths(tmp_path)
+    args = [["compare", "--trials", "2", "--table", "5.2", *extra] for extra, _ in cases]
+    results = _usage_errors_in_a_fresh_interpreter(args, tmp_path)
+    for (extra, message), (code, stderr, harness, scipy) in zip(cases, results, strict=True):
+        assert code == 2 and not harness and not scipy, (extra, code, harness, scipy, stderr)
+        errors = [line for line in stderr.splitlines() if "error:" in line]
+        assert len(errors) == 1 and message in errors[0] and "Traceback" not in stderr, (extra, stderr)
     # a writable path in an existing folder is accepted, and nothing is left behind by the probe
     (tmp_path / "ok").mkdir()
     p = run("compare", "--trials", "2", "--table", "5.2", "--json", str(tmp_path / "ok" / "r.json"), "--quiet")
@@ -171,7 +217,7 @@ def test_json_and_printout_hold_the_right_numbers(tmp_path):
     from magcal_lite import __version__, comparison
 
     path = tmp_path / "r.json"
-    p = run("compare", "--trials", "3", "--seed", "7", "--table", "5.3", "--json", str(path), "--quiet")
+    p = run_subprocess("compare", "--trials", "3", "--seed", "7", "--table", "5.3", "--json", str(path), "--quiet")
     assert p.returncode == 0, p.stderr
     r = json.loads(path.read_text())
     assert r["package_version"] == __version__ == r["table_5_3"]["setup"]["package_version"]
