@@ -3,17 +3,18 @@
 1. ``wide-math``: a display equation (with its number) wider than its column at 1366 px;
 2. ``scrolling-code``: a code block or a cell output that scrolls sideways at 1366 px;
 3. ``page-scrolls-sideways``: a page wider than a 390 px phone screen (and what sticks out);
-4. ``small-figure-text``: a figure whose tick labels are under 9 px on screen at 1366 px.
+4. ``small-figure-text``: a figure whose smallest text is under 9 px on screen at 1366 px.
 
-For (4) the on-screen size of a tick label, in CSS px, is
+For (4) the on-screen size of a figure's smallest text, in CSS px, is
 
     px = pt * dpi / 72 * shown / natural
 
 with ``pt`` its size in points at drawing time, read from the PNG's text chunk
-``magcal:tick_label_pt`` (written by ``magcal_lite.plotting``'s PNG formatter: the smallest
-tick label measured on the drawn figure's axes, or a diagram's smallest text), ``dpi`` the PNG's
-resolution (its pHYs chunk, which matplotlib writes from the figure's dpi), so that
-``pt * dpi / 72`` is the label's height in the image's pixels, and ``shown / natural`` the width
+``magcal:smallest_text_pt`` (written by ``magcal_lite.plotting``'s PNG formatter: the smallest
+visible text of any kind measured on the drawn figure, tick labels, axis labels, titles, legend
+entries and annotations alike), ``dpi`` the PNG's resolution (its pHYs chunk, which matplotlib
+writes from the figure's dpi), so that ``pt * dpi / 72`` is the text's height in the image's
+pixels, and ``shown / natural`` the width
 the page shows the image at (CSS px at 1366 px) over its width in pixels. A PNG figure without
 the record, or without a resolution, is itself a finding: nothing is assumed. Only the
 content's images count (Sphinx copies them to ``_images/``), not the theme's icons.
@@ -33,8 +34,8 @@ from urllib.parse import unquote, urlsplit
 from magcal_lite.plotting import _display
 
 RULES = ("wide-math", "scrolling-code", "page-scrolls-sideways", "small-figure-text")
-MIN_TICK_PX = 9.0
-TICK_PT_KEY = _display.TICK_PT_KEY  # what magcal_lite.plotting records in each PNG
+MIN_TEXT_PX = 9.0  # a figure's smallest text, on screen at 1366 px
+TEXT_PT_KEY = _display.TEXT_PT_KEY  # what magcal_lite.plotting records in each PNG
 
 
 @dataclass(frozen=True)
@@ -113,7 +114,7 @@ FIGURES = """() => Array.from(document.querySelectorAll("main img"), (img) => ({
 
 
 def png_facts(path: pathlib.Path) -> tuple[float | None, float | None]:
-    """(dpi from the pHYs chunk, tick label size in pt from the text chunk), each None if absent."""
+    """(dpi from the pHYs chunk, smallest text's size in pt from the text chunk), each None if absent."""
     data = path.read_bytes()
     if data[:8] != _display.PNG_SIGNATURE:
         return None, None
@@ -121,15 +122,15 @@ def png_facts(path: pathlib.Path) -> tuple[float | None, float | None]:
     for kind, body in _display.png_chunks(data):
         if kind == b"pHYs" and len(body) == 9 and body[8] == 1:  # unit: metre
             dpi = struct.unpack(">I", body[:4])[0] * 0.0254
-    tick_pt = _display.png_text(data).get(TICK_PT_KEY)
-    return dpi, None if tick_pt is None else float(tick_pt)
+    text_pt = _display.png_text(data).get(TEXT_PT_KEY)
+    return dpi, None if text_pt is None else float(text_pt)
 
 
 def tick_px(figure: dict, page_file: pathlib.Path) -> tuple[pathlib.Path, float | None, str | None] | None:
-    """(PNG path, tick labels' px on screen, why they cannot be measured) of one shown figure.
+    """(PNG path, its smallest text's px on screen, why it cannot be measured) of one shown figure.
 
     None for an image that is not a local PNG (or not laid out); px is None when the PNG lacks
-    its resolution or its tick size record, and the reason says which.
+    its resolution or its text size record, and the reason says which.
     """
     src = figure["src"] or ""
     if not figure["natural"] or not figure["shown"] or urlsplit(src).scheme:
@@ -137,17 +138,17 @@ def tick_px(figure: dict, page_file: pathlib.Path) -> tuple[pathlib.Path, float 
     path = (page_file.parent / unquote(urlsplit(src).path)).resolve()
     if path.suffix.lower() != ".png" or not path.is_file() or path.parent.name != "_images":
         return None  # not a figure of the content (the theme's icons live in _static/)
-    dpi, tick_pt = png_facts(path)
-    if dpi is None or tick_pt is None:
+    dpi, text_pt = png_facts(path)
+    if dpi is None or text_pt is None:
         missing = " and no ".join(
-            name for name, value in (("resolution (pHYs)", dpi), (f"{TICK_PT_KEY} record", tick_pt))
+            name for name, value in (("resolution (pHYs)", dpi), (f"{TEXT_PT_KEY} record", text_pt))
             if value is None)
-        return path, None, f"the PNG has no {missing}: its tick labels cannot be measured"
-    return path, tick_pt * dpi / 72 * figure["shown"] / figure["natural"], None
+        return path, None, f"the PNG has no {missing}: its text cannot be measured"
+    return path, text_pt * dpi / 72 * figure["shown"] / figure["natural"], None
 
 
 def figure_findings(figures: list[dict], page_file: pathlib.Path) -> list[Finding]:
-    """Figures whose tick labels are under MIN_TICK_PX on screen, or cannot be measured."""
+    """Figures whose smallest text is under MIN_TEXT_PX on screen, or cannot be measured."""
     out = []
     for figure in figures:
         measured = tick_px(figure, page_file)
@@ -157,12 +158,12 @@ def figure_findings(figures: list[dict], page_file: pathlib.Path) -> list[Findin
         where = f"figure {path.name} ({figure['alt']!r})"
         if px is None:
             out.append(Finding("small-figure-text", where, why or ""))
-        elif px < MIN_TICK_PX:
-            dpi, tick_pt = png_facts(path)
+        elif px < MIN_TEXT_PX:
+            dpi, text_pt = png_facts(path)
             scale = figure["shown"] / figure["natural"]
             out.append(Finding(
                 "small-figure-text", where,
-                f"tick labels {px:.1f} px on screen ({tick_pt:g} pt drawn at {dpi:.0f} dpi, "
+                f"smallest text {px:.1f} px on screen ({text_pt:g} pt drawn at {dpi:.0f} dpi, "
                 f"{figure['natural']} px shown at {figure['shown']:.0f} px = {100 * scale:.0f} %)"))
     return out
 

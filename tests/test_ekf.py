@@ -308,7 +308,7 @@ def test_figures_label_their_axes_with_units_and_reject_bad_input():
         for ax in fig.axes:
             assert "[" in ax.get_ylabel() and "]" in ax.get_ylabel(), f"y label {ax.get_ylabel()!r} has no unit"
             assert not ax.get_xlabel() or ("[" in ax.get_xlabel() and "]" in ax.get_xlabel())
-        assert any(ax.get_legend() is not None for ax in fig.axes)
+        assert fig.legends or any(ax.get_legend() is not None for ax in fig.axes)
     bad = [
         (lambda: plots.plot_attitude_runs(t, {}), "runs"),
         (lambda: plots.plot_attitude_runs(t, {"a": x[:, :5]}), "runs"),

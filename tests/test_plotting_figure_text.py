@@ -1,6 +1,7 @@
 """The figures' text as the book's reader sees it: each PNG the pages show records the size of its
-smallest tick label, the layout rule reads that record (and fails a figure shown too small or
-without one), and no figure of the book has more than four panels."""
+smallest text of any kind (ticks, labels, titles, legends, annotations), the layout rule reads
+that record (and fails a figure shown too small or without one), and no figure of the book has
+more than four panels."""
 
 from __future__ import annotations
 
@@ -34,9 +35,9 @@ def test_the_smallest_tick_label_is_measured_on_the_drawn_axes():
     a.plot([0, 1], [0, 1])
     b.plot([0, 1], [0, 1])
     b.tick_params(axis="y", labelsize=6.5)
-    assert _display.smallest_tick_label_pt(fig) == 6.5
+    assert _display.smallest_text_pt(fig) == 6.5
     b.set_yticks([])                                   # a label that is not drawn does not count
-    assert _display.smallest_tick_label_pt(fig) == pytest.approx(plt.rcParams["font.size"])
+    assert _display.smallest_text_pt(fig) == pytest.approx(plt.rcParams["font.size"])
 
 
 def test_a_figure_without_ticks_records_its_smallest_text():
@@ -44,17 +45,49 @@ def test_a_figure_without_ticks_records_its_smallest_text():
     ax.set_axis_off()
     ax.text(0.5, 0.5, "box", fontsize=8.5)
     ax.text(0.5, 0.2, "", fontsize=3)                  # empty text is not shown
-    assert _display.smallest_tick_label_pt(fig) == 8.5
+    assert _display.smallest_text_pt(fig) == 8.5
     with pytest.raises(TypeError, match="fig"):
-        _display.smallest_tick_label_pt(ax)
+        _display.smallest_text_pt(ax)
 
 
-def test_the_png_records_the_tick_size():
+def test_every_kind_of_visible_text_counts():
+    fig, (a, b) = plt.subplots(1, 2)
+    a.plot([0, 1], [0, 1], label="curve")
+    assert _display.smallest_text_pt(fig) == pytest.approx(plt.rcParams["font.size"])
+    for sized, pt in ((lambda: a.set_xlabel("x [m]", fontsize=8.5), 8.5),
+                      (lambda: b.set_title("panel", fontsize=8), 8.0),
+                      (lambda: a.annotate("peak", (0.5, 0.5), fontsize=7.5), 7.5),
+                      (lambda: a.legend(fontsize=7), 7.0),
+                      (lambda: fig.suptitle("figure", fontsize=6.5), 6.5)):
+        sized()
+        assert _display.smallest_text_pt(fig) == pt
+    b.legend(*a.get_legend_handles_labels(), fontsize=4)
+    b.text(0.5, 0.5, "hidden", fontsize=3)
+    b.set_visible(False)                                     # an invisible panel shows nothing
+    a.text(0.2, 0.2, "  ", fontsize=2)                       # nor does blank text
+    a.text(0.2, 0.8, "transparent", fontsize=2, alpha=0)
+    assert _display.smallest_text_pt(fig) == 6.5
+
+
+def test_a_3d_axes_counts_its_ticks_and_an_axes_turned_off_only_its_texts():
+    fig = plt.figure()
+    ax = fig.add_subplot(projection="3d")
+    ax.scatter([0, 1], [0, 1], [0, 1])
+    ax.zaxis.set_tick_params(labelsize=7)
+    assert _display.smallest_text_pt(fig) == 7
+    ax.set_axis_off()
+    assert _display.smallest_text_pt(fig) is None
+    ax.set_title("cloud", fontsize=9)
+    assert _display.smallest_text_pt(fig) == 9
+
+
+def test_the_png_records_the_smallest_text():
     fig, ax = plt.subplots(dpi=80)
-    ax.plot([0, 1], [0, 1])
-    ax.tick_params(labelsize=7)
+    ax.plot([0, 1], [0, 1], label="line")
+    ax.tick_params(labelsize=9)
+    ax.legend(fontsize=7)
     png = base64.b64decode(_display.figure_png(fig))
-    assert _display.png_text(png)[_display.TICK_PT_KEY] == "7"
+    assert _display.png_text(png)[_display.TEXT_PT_KEY] == "7"
     assert _display.register(shell=None) is False     # not inside IPython: nothing registered
     # The record is a well-formed chunk (Pillow checks its CRC) of the same picture that the
     # figure prints without it, at its resolution.
@@ -67,12 +100,12 @@ def test_the_png_records_the_tick_size():
         assert round(ours.info["dpi"][0]) == 80
 
 
-def _synthetic_png(tmp_path: pathlib.Path, tick_pt: float | None, dpi: float = 100.0,
+def _synthetic_png(tmp_path: pathlib.Path, text_pt: float | None, dpi: float = 100.0,
                    name: str = "figure.png") -> pathlib.Path:
     """A figure's PNG where the built book keeps them (``_images/`` beside the page)."""
     fig, ax = plt.subplots(figsize=(4, 3), dpi=dpi)
     ax.plot([0, 1], [0, 1])
-    metadata = {layout_audit.TICK_PT_KEY: f"{tick_pt:g}"} if tick_pt is not None else {}
+    metadata = {layout_audit.TEXT_PT_KEY: f"{text_pt:g}"} if text_pt is not None else {}
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi, metadata=metadata)
     path = tmp_path / "_images" / name
@@ -84,8 +117,8 @@ def _synthetic_png(tmp_path: pathlib.Path, tick_pt: float | None, dpi: float = 1
 def test_a_figure_with_5_pt_ticks_shown_at_half_size_is_a_finding(tmp_path):
     path = _synthetic_png(tmp_path, 5.0)
     page = tmp_path / "page.html"
-    dpi, tick_pt = layout_audit.png_facts(path)
-    assert dpi == pytest.approx(100.0, rel=1e-3) and tick_pt == 5.0
+    dpi, text_pt = layout_audit.png_facts(path)
+    assert dpi == pytest.approx(100.0, rel=1e-3) and text_pt == 5.0
     shown = {"src": f"_images/{path.name}", "natural": 400, "shown": 200, "alt": "synthetic"}
     (finding,) = layout_audit.figure_findings([shown], page)
     assert finding.rule == "small-figure-text" and "3.5 px" in finding.detail   # 5 * 100/72 / 2
@@ -95,11 +128,31 @@ def test_a_figure_with_5_pt_ticks_shown_at_half_size_is_a_finding(tmp_path):
     assert not layout_audit.figure_findings([dict(readable, src=f"_images/{big.name}")], page)
 
 
+def test_a_figure_with_a_6_pt_legend_fails_the_record_check(tmp_path):
+    # Ticks of 10 pt pass at full size (13.9 px); the legend's 6 pt (8.3 px) does not, and the
+    # record is what the page's figure carries, written by the pages' PNG formatter.
+    fig, ax = plt.subplots(figsize=(4, 3), dpi=100)
+    ax.plot([0, 1], [0, 1], label="a curve")
+    ax.tick_params(labelsize=10)
+    ax.legend(fontsize=6)
+    path = tmp_path / "_images" / "legend.png"
+    path.parent.mkdir()
+    path.write_bytes(base64.b64decode(_display.figure_png(fig)))
+    with PIL.Image.open(path) as image:
+        natural = image.size[0]
+    shown = {"src": "_images/legend.png", "natural": natural, "shown": natural, "alt": "legend"}
+    (finding,) = layout_audit.figure_findings([shown], tmp_path / "page.html")
+    assert finding.rule == "small-figure-text" and "8.3 px" in finding.detail and "6 pt" in finding.detail
+    ax.legend(fontsize=7)                                  # 9.7 px: readable
+    path.write_bytes(base64.b64decode(_display.figure_png(fig)))
+    assert not layout_audit.figure_findings([shown], tmp_path / "page.html")
+
+
 def test_a_figure_without_a_record_is_a_finding(tmp_path):
     path = _synthetic_png(tmp_path, None)
     shown = {"src": f"_images/{path.name}", "natural": 400, "shown": 400, "alt": "synthetic"}
     (finding,) = layout_audit.figure_findings([shown], tmp_path / "page.html")
-    assert layout_audit.TICK_PT_KEY in finding.detail
+    assert layout_audit.TEXT_PT_KEY in finding.detail
     icon = tmp_path / "_static" / "minus.png"                 # a theme's icon is not a figure
     icon.parent.mkdir()
     icon.write_bytes(path.read_bytes())
@@ -123,7 +176,7 @@ def test_split_figures_have_at_most_four_panels(draw):
     fig = draw()
     panels = [ax for ax in fig.axes if ax.get_visible()]
     assert 1 <= len(panels) <= 4
-    assert _display.smallest_tick_label_pt(fig) >= 9.0      # drawn for the column: 1366 px shows them >= 9 px
+    assert _display.smallest_text_pt(fig) >= 9.0      # drawn for the column: 1366 px shows them >= 9 px
 
 
 def test_the_split_figures_reject_what_does_not_fit():
@@ -150,3 +203,4 @@ def test_the_split_figures_name_a_bad_state_argument():
         with pytest.raises(error, match="states"):
             ekf_plots.plot_attitude_runs(t, {"run": x}, states=states)
     plt.close("all")
+

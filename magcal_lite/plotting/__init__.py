@@ -21,4 +21,4 @@ __all__ = [
     "plot_heading_errors",
 ]
 
-_display.register()  # in a page's kernel: every figure's PNG records its tick label size
+_display.register()  # in a page's kernel: every figure's PNG records its smallest text size

@@ -1,4 +1,4 @@
-"""Input checks shared by the figure modules."""
+"""What the figure modules share: the column they are drawn for, the panel limit, input checks."""
 
 from __future__ import annotations
 
@@ -8,6 +8,28 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from magcal_lite._validation import as_float_array, as_vectors
+
+#: Width of the book's text column, in. At 1366 px the column shows an image at most about
+#: 740 px wide; a figure drawn 7.2 in wide at the pages' 100 dpi is about 730 px (its tight
+#: bounding box), so it is shown at its natural size and 10 pt text stays 13.9 px on screen.
+COLUMN_IN = 7.2
+
+#: More panels than this do not fit the text column legibly.
+MAX_PANELS = 4
+
+
+def panel_count(count: int, name: str, most: int = MAX_PANELS) -> int:
+    """``count`` panels for the figure, or a ValueError naming the argument ``name`` they come from.
+
+    Raises
+    ------
+    ValueError
+        When ``count`` is not 1 ... ``most``: a figure of the column holds at most four panels.
+    """
+    if not 1 <= count <= most:
+        raise ValueError(f"{name} gives {count} panels; a figure of the text column holds 1 to {most} "
+                         f"(draw the rest in a second figure)")
+    return count
 
 
 def labelled_curves(

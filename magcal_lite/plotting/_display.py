@@ -1,9 +1,10 @@
-"""How the book's pages show a figure: a PNG that records the size of its smallest tick label.
+"""How the book's pages show a figure: a PNG that records the size of its smallest text.
 
 The book's layout check (``tests/layout_audit.py``, rule ``small-figure-text``) computes the
-on-screen size of a figure's tick labels from their size in points, the PNG's resolution and
-the width the page shows it at. The size in points is measured here, on the drawn figure, and
-written into the PNG as the text chunk ``magcal:tick_label_pt``. Importing
+on-screen size of a figure's smallest text (tick labels, axis labels, titles, legends,
+annotations: any text that is drawn) from its size in points, the PNG's resolution and the
+width the page shows it at. The size in points is measured here, on the drawn figure, and
+written into the PNG as the text chunk ``magcal:smallest_text_pt``. Importing
 ``magcal_lite.plotting`` inside IPython (a page's kernel) registers :func:`figure_png` as the
 PNG formatter of matplotlib figures, in place of the inline backend's own.
 """
@@ -21,27 +22,58 @@ from typing import Any
 
 import matplotlib
 import matplotlib.pyplot as plt
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
+from matplotlib.axis import Axis
 from matplotlib.backend_bases import FigureCanvasBase
 from matplotlib.figure import Figure
 from matplotlib.text import Text
 
-#: The PNG text chunk that holds the smallest tick label's size, in points.
-TICK_PT_KEY = "magcal:tick_label_pt"
+#: The PNG text chunk that holds the size of the smallest text on the figure, in points.
+TEXT_PT_KEY = "magcal:smallest_text_pt"
 
 _INLINE = ("inline", "module://matplotlib_inline.backend_inline")
 
 
 def _shown(text: Text) -> bool:
-    return bool(text.get_visible() and text.get_text().strip())
+    return bool(text.get_visible() and text.get_text().strip() and text.get_alpha() != 0)
 
 
-def smallest_tick_label_pt(fig: Figure) -> float | None:
-    """The font size (pt) of the smallest tick label drawn on ``fig``.
+def _drawn_texts(artist: Artist) -> Iterator[Text]:
+    """The visible, non-empty texts that drawing ``artist`` draws (itself and its children).
 
-    Every visible axes is read (3-D axes with their z axis, colour bars included), major and
-    minor ticks, after the figure is drawn, so that the labels are those the locators chose.
-    A figure without a single tick label (a diagram) gives the size of its smallest visible
-    text instead; a figure without any text gives None.
+    An invisible artist hides its children; an axes turned off (``ax.axis("off")``) draws no
+    axis and no spine (a 3-D axes: no axis after ``ax.set_axis_off()``); an axis draws only the tick labels of the ticks its locators chose
+    (those inside the view), its label and its offset text.
+    """
+    if not artist.get_visible():
+        return
+    if isinstance(artist, Axis):
+        for minor in (False, True):
+            yield from (t for t in artist.get_ticklabels(minor=minor) if _shown(t))
+        yield from (t for t in (artist.label, artist.offsetText) if _shown(t))
+        return
+    if isinstance(artist, Text) and _shown(artist):
+        yield artist
+    skip: set[int] = set()
+    if isinstance(artist, Axes):
+        # A 3-D axes draws its axes itself (``axison`` is False there, ``_axis3don`` says).
+        axes_drawn = getattr(artist, "_axis3don", artist.axison)
+        skip = {id(a) for a in artist._axis_map.values() if not axes_drawn}
+        skip |= {id(a) for a in artist.spines.values() if not artist.axison}
+    for child in artist.get_children():
+        if id(child) not in skip:
+            yield from _drawn_texts(child)
+
+
+def smallest_text_pt(fig: Figure) -> float | None:
+    """The font size (pt) of the smallest visible text drawn on ``fig``.
+
+    Every kind of text counts: tick labels (major and minor, of every visible axes, 3-D axes with
+    their z axis, colour bars included), axis labels and offset texts, titles, legend entries and
+    titles, annotations and free texts, the figure's own titles and legends. Read after the figure
+    is drawn, so that the tick labels are those the locators chose. Empty and invisible texts
+    (or texts inside an invisible artist) do not count. A figure without any text gives None.
 
     Parameters
     ----------
@@ -50,24 +82,13 @@ def smallest_tick_label_pt(fig: Figure) -> float | None:
     if not isinstance(fig, Figure):
         raise TypeError(f"fig must be a matplotlib Figure; got {type(fig).__name__}")
     fig.draw_without_rendering()
-    return _smallest_drawn_label_pt(fig)
+    return _smallest_drawn_text_pt(fig)
 
 
-def _smallest_drawn_label_pt(fig: Figure) -> float | None:
-    """:func:`smallest_tick_label_pt` of a figure drawn already (its last draw's labels)."""
-    sizes = []
-    for ax in fig.get_axes():
-        if not ax.get_visible() or not ax.axison:
-            continue
-        axes = [ax.xaxis, ax.yaxis] + ([ax.zaxis] if hasattr(ax, "zaxis") else [])
-        for axis in axes:
-            if not axis.get_visible():
-                continue
-            for minor in (False, True):
-                sizes += [t.get_fontsize() for t in axis.get_ticklabels(minor=minor) if _shown(t)]
-    if not sizes:
-        sizes = [t.get_fontsize() for t in fig.findobj(Text) if _shown(t)]
-    return float(min(sizes)) if sizes else None
+def _smallest_drawn_text_pt(fig: Figure) -> float | None:
+    """:func:`smallest_text_pt` of a figure drawn already (its last draw's tick labels)."""
+    sizes = [float(t.get_fontsize()) for t in _drawn_texts(fig)]
+    return min(sizes) if sizes else None
 
 
 def _inline_options(shell: Any) -> dict[str, Any]:
@@ -79,11 +100,11 @@ def _inline_options(shell: Any) -> dict[str, Any]:
 
 
 def figure_png(fig: Figure, shell: Any = None, **kwargs: Any) -> str | None:
-    """``fig`` as a base64 PNG (what IPython's PNG formatter returns) that records its tick size.
+    """``fig`` as a base64 PNG (what IPython's PNG formatter returns) that records its text size.
 
     Drawn as the inline backend draws it (the figure's dpi and colours, ``shell``'s inline
-    ``print_figure_kwargs``, ``bbox_inches="tight"`` by default), with ``magcal:tick_label_pt`` =
-    :func:`smallest_tick_label_pt` among the PNG's text chunks. None for an empty figure, as the
+    ``print_figure_kwargs``, ``bbox_inches="tight"`` by default), with ``magcal:smallest_text_pt``
+    = :func:`smallest_text_pt` among the PNG's text chunks. None for an empty figure, as the
     inline backend.
     """
     if not fig.axes and not fig.lines:
@@ -97,11 +118,11 @@ def figure_png(fig: Figure, shell: Any = None, **kwargs: Any) -> str | None:
     if fig.canvas is None:  # pragma: no cover - a figure made outside pyplot
         FigureCanvasBase(fig)
     fig.canvas.print_figure(buffer, **options)
-    # The print drew the figure: its labels are read from that draw, not from one more.
-    pt = _smallest_drawn_label_pt(fig)
+    # The print drew the figure: its texts are read from that draw, not from one more.
+    pt = _smallest_drawn_text_pt(fig)
     png = buffer.getvalue()
     if pt is not None:
-        png = _with_text_chunk(png, TICK_PT_KEY, f"{pt:g}")
+        png = _with_text_chunk(png, TEXT_PT_KEY, f"{pt:g}")
     return base64.b64encode(png).decode("ascii")
 
 

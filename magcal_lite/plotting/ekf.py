@@ -14,6 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
 from magcal_lite._validation import as_count, as_float_array
+from magcal_lite.plotting._common import COLUMN_IN, MAX_PANELS, panel_count
 
 __all__ = [
     "STATE_LABELS",
@@ -45,9 +46,6 @@ def _track(value: ArrayLike, name: str, n: int, width: int = 6) -> NDArray[np.fl
     return arr
 
 
-MAX_PANELS = 4  # more panels than this do not fit the text column legibly
-
-
 def _state_index(value: object, name: str) -> int:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise TypeError(f"{name} must be an integer state index, 0 ... 5; got {value!r}")
@@ -67,13 +65,13 @@ def _states(states: Sequence[int], most: int = MAX_PANELS, name: str = "states")
 
 def plot_attitude_runs(t_s: ArrayLike, runs: Mapping[str, ArrayLike], states: Sequence[int] = (0, 1, 2)) -> Figure:
     """Some of the six states of eq. 5.1 (``states``, at most four, one panel each, stacked)
-    against time for several labelled runs (each (n, 6))."""
+    against time for several labelled runs (each (n, 6)), their legend above the panels."""
     t = _time(t_s)
     idx = _states(states)
     if not isinstance(runs, Mapping) or not runs:
         raise ValueError("runs must be a non-empty mapping of label to (n, 6) state arrays")
     runs = {str(k): _track(v, f"runs[{k!r}]", t.size) for k, v in runs.items()}
-    fig, axes = plt.subplots(len(idx), 1, figsize=(7.4, 1.2 + 1.9 * len(idx)), sharex=True,
+    fig, axes = plt.subplots(len(idx), 1, figsize=(COLUMN_IN, 1.2 + 1.9 * len(idx)), sharex=True,
                              layout="constrained", squeeze=False)
     for ax, j in zip(axes[:, 0], idx):
         for label, x in runs.items():
@@ -81,7 +79,8 @@ def plot_attitude_runs(t_s: ArrayLike, runs: Mapping[str, ArrayLike], states: Se
         name, unit = STATE_LABELS[j]
         ax.set_ylabel(f"{name} [{unit}]")
     axes[-1, 0].set_xlabel("time [s]")
-    axes[0, 0].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside upper center",
+               ncols=min(len(runs), 2), frameon=False)
     return fig
 
 
@@ -97,7 +96,8 @@ def plot_filter_states(
     """One state of a filter's run in three panels: one of the thesis's Figs 5.5-5.10 (or 5.12-5.17).
 
     Panels, side by side: measured and estimated state (with the truth); estimation error;
-    innovation (only for a measured state; an unmeasured one gets a panel saying so).
+    innovation (only for a measured state; an unmeasured one gets a panel saying so). The
+    legend of the first panel sits above the panels, outside them, so that it covers no data.
 
     Parameters
     ----------
@@ -118,7 +118,7 @@ def plot_filter_states(
     measured = _track(measured, "measured", t.size)
     estimate = _track(estimate, "estimate", t.size)
     innovations = _track(innovations, "innovations", t.size, len(idx))
-    fig, axes = plt.subplots(1, 3, figsize=(7.4, 2.9), sharex=True, layout="constrained")
+    fig, axes = plt.subplots(1, 3, figsize=(COLUMN_IN, 3.1), sharex=True, layout="constrained")
     name, unit = STATE_LABELS[j]
     ax = axes[0]
     if j in idx:
@@ -126,7 +126,8 @@ def plot_filter_states(
     ax.plot(t, estimate[:, j], lw=1.0, color="C0", label="estimated")
     ax.plot(t, truth[:, j], lw=1.0, ls="--", color="k", label="true")
     ax.set_ylabel(f"{name} [{unit}]")
-    ax.legend(fontsize="small", markerscale=4)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside upper center", ncols=3, frameon=False,
+               markerscale=4)
     axes[1].plot(t, estimate[:, j] - truth[:, j], lw=0.8, color="C3", label="estimated - true")
     axes[1].set_ylabel(f"error in {name} [{unit}]")
     axes[2].set_ylabel(f"innovation {name} [{unit}]")
@@ -144,23 +145,39 @@ def plot_filter_states(
 def plot_covariance_diagonal(t_s: ArrayLike, p_diags: Mapping[str, ArrayLike]) -> Figure:
     """The diagonal of P against time (thesis Fig. 5.11), one panel per labelled filter, log scale.
 
-    Each value of ``p_diags`` has shape (n, 6): the variances, rad^2 and (rad/s)^2.
+    Each value of ``p_diags`` has shape (n, 6): the variances, rad^2 and (rad/s)^2. One to four
+    filters: two panels a row, drawn for the text column, sharing one log scale; the six states'
+    legend below the panels.
+
+    Raises
+    ------
+    ValueError
+        When ``p_diags`` is empty or holds more than four filters (more panels than the column
+        holds), or a value does not have shape (n, 6).
     """
     t = _time(t_s)
     if not isinstance(p_diags, Mapping) or not p_diags:
         raise ValueError("p_diags must be a non-empty mapping of label to (n, 6) variances")
+    panel_count(len(p_diags), "p_diags")
     p_diags = {str(k): _track(v, f"p_diags[{k!r}]", t.size) for k, v in p_diags.items()}
-    fig, axes = plt.subplots(1, len(p_diags), figsize=(5.2 * len(p_diags), 3.8), sharey=True,
-                             layout="constrained", squeeze=False)
-    for ax, (label, pd) in zip(axes[0], p_diags.items()):
+    cols = min(2, len(p_diags))
+    rows = -(-len(p_diags) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(COLUMN_IN, 0.9 + 2.9 * rows), sharex=True,
+                             sharey=True, layout="constrained", squeeze=False)
+    for ax in axes.flat[len(p_diags):]:
+        ax.set_visible(False)
+    for k, (ax, (label, pd)) in enumerate(zip(axes.flat, p_diags.items())):
         for j in range(6):
             name, unit = STATE_LABELS[j]
             squared = "rad$^2$" if unit == "rad" else "(rad/s)$^2$"
             ax.semilogy(t, pd[:, j], label=f"{name} [{squared}]", ls="-" if j < 3 else "--")
         ax.set_title(label)
         ax.set_xlabel("time [s]")
-        ax.set_ylabel("variance on the diagonal of P [rad$^2$, (rad/s)$^2$]")
-    axes[0, 0].legend(fontsize="small", ncol=2)
+        if k % cols == 0:
+            ax.set_ylabel("variance in P [rad$^2$, (rad/s)$^2$]")
+        ax.xaxis.set_major_locator(plt.MaxNLocator(4))
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside lower center", ncols=3,
+               frameon=False)
     return fig
 
 
@@ -182,10 +199,13 @@ def plot_consistency(
     if not isinstance(averages, Mapping) or not averages or set(averages) != set(dims):
         raise ValueError("averages and dims must be non-empty mappings with the same labels")
     as_count(n_trials, "n_trials")
-    # two panels a row: drawn for the text column, so that the tick labels stay legible
+    panel_count(len(averages), "averages")
+    # two panels a row: drawn for the text column, so that the tick labels stay legible; one
+    # legend above the panels, where it covers neither the curves nor the band
     cols = min(2, len(averages))
     rows = -(-len(averages) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.0 * rows), layout="constrained", squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(COLUMN_IN / 2 * cols, 0.4 + 3.0 * rows),
+                             layout="constrained", squeeze=False)
     for ax in axes.flat[len(averages):]:
         ax.set_visible(False)
     for ax, (label, avg) in zip(axes.flat, averages.items()):
@@ -195,12 +215,13 @@ def plot_consistency(
         d = int(dims[label])
         lo, hi = stats.chi2.ppf([0.025, 0.975], n_trials * d) / n_trials
         ax.semilogy(t, avg, lw=0.8, label="average over trials")
-        ax.axhspan(lo, hi, color="C2", alpha=0.25, label=f"95 % band, {d} dof")
-        ax.axhline(d, color="C2", lw=1.0)
-        ax.set_title(label)
+        ax.axhspan(lo, hi, color="C2", alpha=0.25, label="95 % band")
+        ax.axhline(d, color="C2", lw=1.0, label="degrees of freedom")
+        ax.set_title(f"{label}, {d} dof")
         ax.set_xlabel("time [s]")
         ax.set_ylabel("normalised squared error [-]")
-        ax.legend(fontsize="small")
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside upper center", ncols=3,
+               frameon=False)
     return fig
 
 
@@ -217,7 +238,7 @@ def plot_bias_estimates(estimates: Mapping[str, ArrayLike], true_bias: ArrayLike
         if arr.ndim != 2 or arr.shape[1] != 3:
             raise ValueError(f"estimates[{k!r}] must have shape (N, 3); got {arr.shape}")
         est[str(k)] = arr
-    fig, axes = plt.subplots(1, 3, figsize=(7.4, 3.6), layout="constrained")  # for the text column
+    fig, axes = plt.subplots(1, 3, figsize=(COLUMN_IN, 3.8), layout="constrained")
     names = list(est)
     for j, ax in enumerate(axes):
         ax.boxplot([est[k][:, j] - truth[j] for k in names], showfliers=False)
@@ -225,5 +246,5 @@ def plot_bias_estimates(estimates: Mapping[str, ArrayLike], true_bias: ArrayLike
         ax.axhline(0.0, color="k", lw=0.8, label="no error")
         ax.set_ylabel(f"error in $b_{'xyz'[j]}$ [{unit}]")
         ax.set_xlabel("method [-]")
-    axes[0].legend(fontsize="small")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside upper center", frameon=False)
     return fig
