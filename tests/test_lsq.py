@@ -488,7 +488,7 @@ def test_figures_have_units_and_legends(figures, name):
     for ax in fig.axes:
         for label in (ax.get_xlabel(), ax.get_ylabel()):
             assert label and "[" in label and "]" in label, f"{name}: axis label {label!r} has no unit"
-    assert any(ax.get_legend() is not None for ax in fig.axes)
+    assert fig.legends or any(ax.get_legend() is not None for ax in fig.axes)
 
 
 @pytest.mark.parametrize("call, match", [

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from magcal_lite.plotting import attitude_determination as adplot
+from magcal_lite.plotting._common import COLUMN_IN
 
 U = np.arange(0.5, 360.0, 1.0)
 LIT = (U < 200) | (U > 330)
@@ -36,7 +37,7 @@ def figures():
 @pytest.mark.parametrize("name", ["orbit", "cloud", "boom", "filters"])
 def test_axes_have_units_legends_and_the_column_width(figures, name):
     fig = figures[name]
-    assert np.isclose(fig.get_figwidth(), 6.9) and fig.dpi == 100
+    assert np.isclose(fig.get_figwidth(), COLUMN_IN) and fig.dpi == 100
     for ax in fig.axes:
         for label in (ax.get_ylabel(),) + ((ax.get_xlabel(),) if ax.get_xlabel() or ax is fig.axes[-1] else ()):
             assert "[" in label and "]" in label, f"{name}: axis label {label!r} has no unit"

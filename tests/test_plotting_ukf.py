@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from magcal_lite.plotting import ukf as ukf_plots
+from magcal_lite.plotting._common import COLUMN_IN
 
 T = np.linspace(0.0, 24.0, 50)
 NAMES = ["b_x", "b_y", "D_xx"]
@@ -38,7 +39,7 @@ def figures():
 @pytest.mark.parametrize("name", ["transform", "run", "consistency", "bounds"])
 def test_axes_have_units_legends_and_the_column_width(figures, name):
     fig = figures[name]
-    assert np.isclose(fig.get_figwidth(), ukf_plots.COLUMN_IN) and fig.dpi == 100
+    assert np.isclose(fig.get_figwidth(), COLUMN_IN) and fig.dpi == 100
     for ax in fig.axes:
         if not ax.get_visible():
             continue

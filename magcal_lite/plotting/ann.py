@@ -14,23 +14,34 @@ from numpy.typing import ArrayLike
 
 from magcal_lite._validation import as_float_array
 from magcal_lite.ann import Activation
-from magcal_lite.plotting._common import labelled_curves
+from magcal_lite.plotting._common import COLUMN_IN, labelled_curves, panel_count
 
 __all__ = ["plot_activations", "plot_loss_curves", "plot_field_2d", "plot_angle_sweep", "plot_rms_comparison",
            "plot_stream_positions"]
 
 
 def plot_activations(n: ArrayLike, activations: Sequence[Activation]) -> Figure:
-    """One panel per activation: f(n) and f'(n) against the net input n (the thesis's Figs 3.3-3.6)."""
+    """One panel per activation: f(n) and f'(n) against the net input n (the thesis's Figs 3.3-3.6).
+
+    One to four activations, two panels a row (the text column's width).
+
+    Raises
+    ------
+    ValueError
+        When ``n`` is not 1-D, or ``activations`` is empty, holds more than four (more panels
+        than the column holds) or holds something else than ``Activation``.
+    """
     n = as_float_array(n, "n")
     if n.ndim != 1:
         raise ValueError(f"n must be 1-D; got shape {n.shape}")
     acts = list(activations)
     if not acts or not all(isinstance(a, Activation) for a in acts):
         raise ValueError("activations must be a non-empty sequence of magcal_lite.ann.Activation")
+    panel_count(len(acts), "activations")
     cols = min(len(acts), 2)                      # two panels a row: the text column's width
     rows = -(-len(acts) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(7.4, 2.9 * rows), sharex=True, squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(rows, cols, figsize=(COLUMN_IN, 0.3 + 2.9 * rows), sharex=True, squeeze=False,
+                             layout="constrained")
     for ax in axes.ravel()[len(acts):]:
         ax.remove()
     for k, (ax, a) in enumerate(zip(axes.ravel(), acts)):
@@ -41,7 +52,7 @@ def plot_activations(n: ArrayLike, activations: Sequence[Activation]) -> Figure:
         if k % cols == 0:
             ax.set_ylabel("f(n), f'(n) (dimensionless)")
         ax.grid(alpha=0.3)
-    axes[0, 0].legend()
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside upper center", ncols=2, frameon=False)
     return fig
 
 
@@ -57,7 +68,7 @@ def plot_loss_curves(
         raise ValueError("curves must be a non-empty mapping of label to losses")
     if paired and len(curves) % 2:
         raise ValueError(f"paired curves come in twos; got {len(curves)}")
-    fig, ax = plt.subplots(figsize=(7.6, 3.8), layout="constrained")
+    fig, ax = plt.subplots(figsize=(COLUMN_IN, 3.8), layout="constrained")
     styles = ["-", "--", ":", "-."]
     for k, (label, y) in enumerate(curves.items()):
         y = as_float_array(y, f"curves[{label!r}]")
@@ -101,7 +112,7 @@ def plot_angle_sweep(x: ArrayLike, curves: Mapping[str, ArrayLike], *, ylabel: s
     others as dots; a single curve is drawn as a line.
     """
     x, ys = labelled_curves(x, "x", curves, "curves")
-    fig, ax = plt.subplots(figsize=(6.4, 3.4), layout="constrained")
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), layout="constrained")
     for k, (label, y) in enumerate(ys.items()):
         if len(ys) == 1:
             ax.plot(x, y, lw=0.8, label=label)
@@ -112,14 +123,15 @@ def plot_angle_sweep(x: ArrayLike, curves: Mapping[str, ArrayLike], *, ylabel: s
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(markerscale=4, fontsize="small")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside upper center", ncols=min(len(ys), 3),
+               markerscale=4, frameon=False)
     return fig
 
 
 def plot_rms_comparison(trials: ArrayLike, bars: Mapping[str, ArrayLike], *, ylabel: str = "RMS heading error (deg)") -> Figure:
     """Grouped bars per trial (e.g. the thesis's Table 5.1 RMS beside a rerun)."""
     t, ys = labelled_curves(trials, "trials", bars, "bars")
-    fig, ax = plt.subplots(figsize=(7.0, 3.4), layout="constrained")
+    fig, ax = plt.subplots(figsize=(7.0, 3.6), layout="constrained")
     width = 0.8 / len(ys)
     for k, (label, y) in enumerate(ys.items()):
         ax.bar(t + (k - (len(ys) - 1) / 2) * width, y, width, label=label)
@@ -127,7 +139,7 @@ def plot_rms_comparison(trials: ArrayLike, bars: Mapping[str, ArrayLike], *, yla
     ax.set_xlabel("trial")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize="small")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside upper center", ncols=min(len(ys), 3), frameon=False)
     return fig
 
 

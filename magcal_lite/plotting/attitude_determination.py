@@ -1,8 +1,8 @@
 """Figures and tables of the chapter "What a calibrated magnetometer is for"
 (``book/attitude_determination.md``).
 
-Every figure is drawn for the book's text column (6.9 in wide at 100 dpi, about 690 px) and
-returns the matplotlib ``Figure``; axes carry units. The page's tables come from
+Every figure is drawn for the book's text column (``COLUMN_IN`` wide, at 100 dpi) and returns
+the matplotlib ``Figure``; axes carry units. The page's tables come from
 :func:`magcal_lite.tables.markdown_table`.
 """
 
@@ -18,12 +18,11 @@ from matplotlib.ticker import FuncFormatter
 from numpy.typing import ArrayLike
 
 from magcal_lite._validation import as_float_array
-from magcal_lite.plotting._common import labelled_curves
+from magcal_lite.plotting._common import COLUMN_IN, labelled_curves, panel_count
 
 __all__ = ["plot_attitude_error_orbit", "plot_error_cloud", "plot_dipole_falloff",
            "plot_filter_attitude_errors"]
 
-WIDTH_IN = 6.9
 DPI = 100
 TICK_PT = 9          # 12.5 px at 100 dpi: above the 9 px floor on screen
 LABEL_PT = 10
@@ -74,11 +73,12 @@ def plot_attitude_error_orbit(u_deg: ArrayLike, panels: Mapping[str, Mapping[str
     """
     if not isinstance(panels, Mapping) or not panels:
         raise ValueError("panels must be a non-empty mapping of title to curves")
+    panel_count(len(panels), "panels")
     lit = np.asarray(sunlit, dtype=bool)
     u = as_float_array(u_deg, "u_deg")
     if lit.shape != u.shape:
         raise ValueError(f"sunlit must have shape {u.shape}; got {lit.shape}")
-    fig, axes = plt.subplots(len(panels), 1, figsize=(WIDTH_IN, 2.9 * len(panels)), dpi=DPI,
+    fig, axes = plt.subplots(len(panels), 1, figsize=(COLUMN_IN, 2.9 * len(panels)), dpi=DPI,
                              sharex=True, squeeze=False)
     for ax, (title, curves) in zip(axes[:, 0], panels.items()):
         u, checked = labelled_curves(u_deg, "u_deg", curves, f"panels[{title!r}]")
@@ -128,7 +128,7 @@ def plot_error_cloud(errors_rad: ArrayLike, covariance_rad2: ArrayLike, *, frame
         raise ValueError("axis_names must name three axes")
     e, P = e @ R.T, R @ P @ R.T
     to_arcmin = 60 * 180 / np.pi
-    fig, axes = plt.subplots(1, 2, figsize=(WIDTH_IN, 3.3), dpi=DPI)
+    fig, axes = plt.subplots(1, 2, figsize=(COLUMN_IN, 3.3), dpi=DPI)
     for ax, (i, j) in zip(axes, ((0, 1), (1, 2))):
         ax.plot(e[:, i] * to_arcmin, e[:, j] * to_arcmin, ".", ms=2, alpha=0.3, color="C0", label="Monte Carlo")
         w, V = np.linalg.eigh(P[np.ix_([i, j], [i, j])])
@@ -148,7 +148,7 @@ def plot_dipole_falloff(distance_m: ArrayLike, fields_nT: Mapping[str, ArrayLike
     r, curves = labelled_curves(distance_m, "distance_m", fields_nT, "fields_nT")
     if np.any(r <= 0):
         raise ValueError("distance_m must be positive")
-    fig, ax = plt.subplots(figsize=(WIDTH_IN, 3.4), dpi=DPI)
+    fig, ax = plt.subplots(figsize=(COLUMN_IN, 3.4), dpi=DPI)
     for label, b in curves.items():
         ax.loglog(r, b, lw=1.6, label=label)
     ax.axhline(goal_nT, color="k", ls="--", lw=1, label=f"goal {goal_nT:.3g} nT")
@@ -171,7 +171,7 @@ def plot_filter_attitude_errors(t_s: ArrayLike, errors_deg: Mapping[str, ArrayLi
     for label, e in curves.items():
         if np.any(e <= 0):
             raise ValueError(f"errors_deg[{label!r}] must be positive for the log scale")
-    fig, ax = plt.subplots(figsize=(WIDTH_IN, 3.4), dpi=DPI)
+    fig, ax = plt.subplots(figsize=(COLUMN_IN, 3.4), dpi=DPI)
     for label, e in curves.items():
         ax.semilogy(t, e, lw=1.4, label=label)
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))

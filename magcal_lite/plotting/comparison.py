@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
 from magcal_lite._validation import as_float_array
+from magcal_lite.plotting._common import COLUMN_IN
 
 __all__ = ["plot_bias_summary", "plot_heading_errors", "plot_rmse_ratio"]
 
@@ -40,12 +41,13 @@ def plot_bias_summary(summaries: Mapping[str, object], true_bias_G: ArrayLike, c
     true_bias_G, crlb_sd_G : array_like, shape (3,)
     title : str, optional
         A title over the three panels (which table, how many trials), for a figure that stands
-        alone, as the command line's do; a book figure has its caption instead.
+        alone, as the command line's do; a book figure has its caption instead. The legend
+        sits above the panels.
     """
     if not isinstance(summaries, Mapping) or not summaries:
         raise ValueError("summaries must be a non-empty mapping of method name to MethodSummary")
     b, crlb = _three(true_bias_G, "true_bias_G"), _three(crlb_sd_G, "crlb_sd_G")
-    fig, axes = plt.subplots(1, 3, figsize=(7.4, 3.4), sharey=False)  # drawn for the text column
+    fig, axes = plt.subplots(1, 3, figsize=(COLUMN_IN, 3.8), sharey=False, layout="constrained")
     names = list(summaries)
     for i, ax in enumerate(axes):
         ax.axhspan(-crlb[i], crlb[i], color="0.85", label="CRLB $\\pm 1\\sigma$")
@@ -59,7 +61,9 @@ def plot_bias_summary(summaries: Mapping[str, object], true_bias_G: ArrayLike, c
         ax.set_xticks(range(len(names)), ["known" if n == "truth" else n for n in names], rotation=30, fontsize=9)
         ax.set_title(_AXES[i])
         ax.set_ylabel("estimate - true bias [G]")
-    axes[0].legend(fontsize=7, loc="best")
+    # One legend above the panels, outside them: inside, it would cover an error bar.
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside upper center",
+               ncols=min(len(names) + 1, 3), frameon=False)
     _title(fig, title)
     return fig
 
@@ -69,14 +73,15 @@ def _title(fig: Figure, title: str | None) -> None:
         if not isinstance(title, str) or not title.strip():
             raise ValueError(f"title must be a non-empty string; got {title!r}")
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
 
 
 def plot_rmse_ratio(ratios: Mapping[str, ArrayLike]) -> Figure:
     """RMS error over the CRLB sd per axis for each method (dimensionless; 1 is the bound), log scale."""
     if not isinstance(ratios, Mapping) or not ratios:
         raise ValueError("ratios must be a non-empty mapping of method name to three ratios")
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+    fig, ax = plt.subplots(figsize=(COLUMN_IN, 3.8), layout="constrained")
     names = list(ratios)
     width = 0.8 / 3
     for i in range(3):
@@ -86,8 +91,7 @@ def plot_rmse_ratio(ratios: Mapping[str, ArrayLike]) -> Figure:
     ax.set_yscale("log")
     ax.set_xticks(range(len(names)), names, rotation=25, fontsize=8)
     ax.set_ylabel("RMS error / CRLB sd [-]")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside upper center", ncols=4, frameon=False)
     return fig
 
 
@@ -95,7 +99,7 @@ def plot_heading_errors(rms_deg: Mapping[str, ArrayLike], *, title: str | None =
     """Histograms of per-trial RMS heading errors after the ANN (Table 5.1's last column), deg; ``title`` optional."""
     if not isinstance(rms_deg, Mapping) or not rms_deg:
         raise ValueError("rms_deg must be a non-empty mapping of label to per-trial RMS errors (deg)")
-    fig, ax = plt.subplots(figsize=(6, 3.4))
+    fig, ax = plt.subplots(figsize=(6, 3.6), layout="constrained")
     for label, v in rms_deg.items():
         arr = as_float_array(v, f"rms_deg[{label!r}]")
         if arr.ndim != 1 or arr.size == 0:
@@ -103,6 +107,6 @@ def plot_heading_errors(rms_deg: Mapping[str, ArrayLike], *, title: str | None =
         ax.hist(arr, bins=20, alpha=0.6, density=True, label=f"{label} ({arr.size} trials)")
     ax.set_xlabel("RMS heading error per trial [deg]")
     ax.set_ylabel("density [1/deg]")
-    ax.legend(fontsize=8)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside upper center", ncols=2, frameon=False)
     _title(fig, title)
     return fig

@@ -14,38 +14,46 @@ from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 from numpy.typing import ArrayLike
 
 from magcal_lite._validation import as_float_array
+from magcal_lite.plotting._common import COLUMN_IN, panel_count
 
 __all__ = ["plot_kalman_cycle", "plot_bias_tracking", "plot_covariance_forms", "plot_consistency"]
 
 
 def plot_kalman_cycle() -> Figure:
-    """The predict/correct cycle of the Kalman filter, the thesis's Fig. 4.2 redrawn with equations."""
-    fig, ax = plt.subplots(figsize=(9.0, 3.0))
-    ax.set(xlim=(0, 10), ylim=(0.5, 4.4))
+    """The predict/correct cycle of the Kalman filter, the thesis's Fig. 4.2 redrawn with equations.
+
+    Drawn for the text column: the time update above, the measurement update below, the arrows
+    between them on the right (the a priori values down) and on the left (the a posteriori
+    values up, for the next step); the start enters at the top left, the measurement at the
+    right of the lower box.
+    """
+    fig, ax = plt.subplots(figsize=(COLUMN_IN, 4.4))
+    ax.set(xlim=(0, 10), ylim=(0, 6.2))
     ax.axis("off")
     boxes = {
-        "predict": (0.6, 1.0, "Time update (predict)\n\n"
+        "predict": (3.6, "#e8f0fb", "Time update (predict)\n"
                     r"$\hat x^-_k = A\hat x_{k-1} + Bu_{k-1}$  (4.21)" "\n"
                     r"$P^-_k = AP_{k-1}A^\mathsf{T} + Q$  (4.22)"),
-        "correct": (5.6, 1.0, "Measurement update (correct)\n\n"
+        "correct": (0.3, "#fbeee8", "Measurement update (correct)\n"
                     r"$K_k = P^-_kH^\mathsf{T}(HP^-_kH^\mathsf{T} + R)^{-1}$  (4.23)" "\n"
                     r"$\hat x_k = \hat x^-_k + K_k(z_k - H\hat x^-_k)$  (4.24)" "\n"
                     r"$P_k = (I - K_kH)P^-_k(I - K_kH)^\mathsf{T} + K_kRK_k^\mathsf{T}$  (4.16)"),
     }
-    for key, (x0, y0, text) in boxes.items():
-        width = 3.6 if key == "predict" else 4.2
-        ax.add_patch(FancyBboxPatch((x0, y0), width, 2.0, boxstyle="round,pad=0.1",
-                                    fc="#e8f0fb" if key == "predict" else "#fbeee8", ec="k"))
-        ax.text(x0 + width / 2, y0 + 1.0, text, ha="center", va="center", fontsize=8.5)
+    x0, width = 2.0, 6.0
+    for key, (y0, colour, text) in boxes.items():
+        height = 1.9 if key == "predict" else 2.5
+        ax.add_patch(FancyBboxPatch((x0, y0), width, height, boxstyle="round,pad=0.1", fc=colour, ec="k"))
+        ax.text(x0 + width / 2, y0 + height / 2, text, ha="center", va="center", fontsize=10,
+                linespacing=1.6)
     arrow = dict(arrowstyle="-|>", mutation_scale=14, lw=1.4, color="k")
-    ax.add_patch(FancyArrowPatch((4.3, 2.6), (5.5, 2.6), connectionstyle="arc3,rad=-0.3", **arrow))
-    ax.add_patch(FancyArrowPatch((5.5, 1.4), (4.3, 1.4), connectionstyle="arc3,rad=-0.3", **arrow))
-    ax.text(4.9, 3.05, r"$\hat x^-_k,\ P^-_k$", ha="center", fontsize=8.5)
-    ax.text(4.9, 0.7, r"$\hat x_k,\ P_k$;  $k \to k+1$", ha="center", fontsize=8.5)
-    ax.add_patch(FancyArrowPatch((0.2, 3.9), (0.8, 3.1), **arrow))
-    ax.text(0.2, 4.0, r"start: $\hat x_0,\ P_0$", fontsize=8.5, va="bottom")
-    ax.add_patch(FancyArrowPatch((9.7, 3.9), (9.3, 3.1), **arrow))
-    ax.text(9.8, 4.0, r"measurement $z_k$", fontsize=8.5, va="bottom", ha="right")
+    ax.add_patch(FancyArrowPatch((8.2, 4.4), (8.2, 2.1), connectionstyle="arc3,rad=-0.5", **arrow))
+    ax.add_patch(FancyArrowPatch((1.8, 1.9), (1.8, 4.2), connectionstyle="arc3,rad=-0.5", **arrow))
+    ax.text(9.0, 3.25, r"$\hat x^-_k,\ P^-_k$", ha="left", va="center", fontsize=10)
+    ax.text(1.0, 3.25, r"$\hat x_k,\ P_k$" "\n" r"$k \to k+1$", ha="right", va="center", fontsize=10)
+    ax.add_patch(FancyArrowPatch((0.6, 6.0), (1.9, 5.0), **arrow))
+    ax.text(0.0, 6.05, r"start: $\hat x_0,\ P_0$", fontsize=10, va="bottom")
+    ax.add_patch(FancyArrowPatch((9.9, 0.3), (8.2, 0.9), **arrow))
+    ax.text(10.0, 0.15, r"measurement $z_k$", fontsize=10, va="top", ha="right")
     fig.tight_layout()
     return fig
 
@@ -79,7 +87,7 @@ def plot_bias_tracking(t_s: ArrayLike, true_bias: ArrayLike, estimate: ArrayLike
         if arr.shape != (t.size, 3):
             raise ValueError(f"{name} must have shape ({t.size}, 3); got {arr.shape}")
         arrays[name] = arr
-    fig, axes = plt.subplots(3, 1, figsize=(8.0, 6.4), sharex=True)
+    fig, axes = plt.subplots(3, 1, figsize=(COLUMN_IN, 6.6), sharex=True, layout="constrained")
     for k, ax in enumerate(axes):
         est, sd = arrays["estimate"][:, k], arrays["std"][:, k]
         ax.fill_between(t, est - 2 * sd, est + 2 * sd, color="C0", alpha=0.25, label=r"estimate $\pm 2\sigma$")
@@ -89,9 +97,10 @@ def plot_bias_tracking(t_s: ArrayLike, true_bias: ArrayLike, estimate: ArrayLike
             ax.axvspan(gap[0], gap[1], color="0.85", label="telemetry gap")
         ax.set_ylabel(f"$b_{'xyz'[k]}$ [{unit}]")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8, ncol=4, loc="upper left")
+    # above the panels: inside, the legend would cover the start of the run
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside upper center", ncols=4,
+               frameon=False)
     axes[-1].set_xlabel("time [s]")
-    fig.tight_layout()
     return fig
 
 
@@ -100,7 +109,7 @@ def plot_covariance_forms(steps: ArrayLike, curves: Mapping[str, ArrayLike], yla
     k = _series(steps, "steps")
     if not isinstance(curves, Mapping) or not curves:
         raise ValueError("curves must be a non-empty mapping of label to values")
-    fig, ax = plt.subplots(figsize=(7.0, 3.6))
+    fig, ax = plt.subplots(figsize=(COLUMN_IN, 3.8), layout="constrained")
     for label, values in curves.items():
         v = as_float_array(values, f"curves[{label!r}]", allow_nan=True)
         if v.shape != k.shape:
@@ -108,14 +117,17 @@ def plot_covariance_forms(steps: ArrayLike, curves: Mapping[str, ArrayLike], yla
         ax.semilogy(k, np.abs(v), label=str(label))
     ax.set(xlabel="step k", ylabel=ylabel)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside upper center", ncols=min(len(curves), 3),
+               frameon=False)
     return fig
 
 
 def plot_consistency(t_s: ArrayLike, panels: Mapping[str, Mapping[str, ArrayLike]],
                      bounds: Mapping[str, tuple[float, float]]) -> Figure:
     """Monte Carlo averaged NEES / NIS against time, one panel per statistic, with chi-square bounds.
+
+    One or two panels side by side (three or four: two a row), drawn for the text column; a
+    curve's label keeps its colour in every panel, and one legend above the panels names them.
 
     Parameters
     ----------
@@ -131,18 +143,29 @@ def plot_consistency(t_s: ArrayLike, panels: Mapping[str, Mapping[str, ArrayLike
         raise ValueError("panels must be a non-empty mapping")
     if not isinstance(bounds, Mapping) or set(bounds) != set(panels):
         raise ValueError("bounds must give (lower, upper) for every panel")
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.0 * len(panels), 3.8), squeeze=False)
-    for ax, (title, curves) in zip(axes[0], panels.items()):
-        for j, (label, values) in enumerate(curves.items()):
+    panel_count(len(panels), "panels")
+    cols = min(2, len(panels))
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(COLUMN_IN, 0.7 + 3.0 * rows), squeeze=False,
+                             layout="constrained")
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
+    colour: dict[str, str] = {}
+    legend: dict[str, object] = {}
+    for ax, (title, curves) in zip(axes.flat, panels.items()):
+        for label, values in curves.items():
             v = as_float_array(values, f"panels[{title!r}][{label!r}]", allow_nan=True)
             if v.shape != t.shape:
                 raise ValueError(f"panels[{title!r}][{label!r}] must have shape {t.shape}; got {v.shape}")
-            ax.semilogy(t, v, color=f"C{j}", lw=1.0, label=str(label))
+            colour.setdefault(str(label), f"C{len(colour)}")
+            (line,) = ax.semilogy(t, v, color=colour[str(label)], lw=1.0)
+            legend.setdefault(str(label), line)
         lo, hi = bounds[title]
-        ax.axhline(lo, color="k", ls="--", lw=1, label="95 % bounds")
+        legend.setdefault("95 % bounds", ax.axhline(lo, color="k", ls="--", lw=1))
         ax.axhline(hi, color="k", ls="--", lw=1)
         ax.set(xlabel="time [s]", ylabel=f"average {title} [-]", title=title)
+        ax.xaxis.set_major_locator(plt.MaxNLocator(4))
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
+    fig.legend(list(legend.values()), list(legend), loc="outside upper center",
+               ncols=min(len(legend), 4), frameon=False)
     return fig

@@ -14,6 +14,7 @@ from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
 from magcal_lite._validation import as_float_array, as_vectors
+from magcal_lite.plotting._common import COLUMN_IN
 
 __all__ = ["plot_line_fit", "plot_bias_monte_carlo", "plot_error_against_bound", "plot_field_directions"]
 
@@ -32,7 +33,7 @@ def plot_line_fit(x: ArrayLike, y: ArrayLike, intercept: float, slope: float,
     y = as_float_array(y, "y")
     if x.ndim != 1 or x.shape != y.shape or x.size < 2:
         raise ValueError(f"x and y must be 1-D of the same length >= 2; got {x.shape} and {y.shape}")
-    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    fig, ax = plt.subplots(figsize=(6.0, 4.2), layout="constrained")
     lo, hi = x.min(), x.max()
     pad = 0.15 * (hi - lo)
     grid = np.linspace(lo - pad, hi + pad, 200) if curve_x is None else as_float_array(curve_x, "curve_x")
@@ -47,8 +48,7 @@ def plot_line_fit(x: ArrayLike, y: ArrayLike, intercept: float, slope: float,
     ax.set_xlabel(f"x [{unit}]")
     ax.set_ylabel(f"y [{unit}]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside upper center", ncols=2, frameon=False)
     return fig
 
 
@@ -68,7 +68,7 @@ def plot_bias_monte_carlo(estimates: Mapping[str, ArrayLike], truth: ArrayLike, 
     sd = as_vectors(bound_sd, "bound_sd")
     if truth.shape != (3,) or sd.shape != (3,) or np.any(sd <= 0):
         raise ValueError("truth and bound_sd must have shape (3,), bound_sd positive")
-    fig, axes = plt.subplots(1, 3, figsize=(7.4, 3.0))  # drawn for the text column
+    fig, axes = plt.subplots(1, 3, figsize=(COLUMN_IN, 3.2), layout="constrained")
     for k, ax in enumerate(axes):
         grid = truth[k] + sd[k] * np.linspace(-4.5, 4.5, 200)
         for j, (label, v) in enumerate(est.items()):
@@ -80,8 +80,8 @@ def plot_bias_monte_carlo(estimates: Mapping[str, ArrayLike], truth: ArrayLike, 
         ax.set_ylabel(f"density [1/{unit}]")
         ax.tick_params(labelsize=9)
         ax.xaxis.set_major_locator(MaxNLocator(3))
-    axes[0].legend(fontsize=7)
-    fig.tight_layout()
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside upper center",
+               ncols=len(est) + 1, frameon=False)
     return fig
 
 
@@ -89,11 +89,12 @@ def plot_error_against_bound(rows: Mapping[str, Mapping[str, ArrayLike]]) -> Fig
     """Bars of each estimator's mean error and standard deviation per axis, in units of the bound.
 
     ``rows`` maps estimator labels to ``{"bias": (3,), "sd": (3,)}``, both divided by the
-    bound's standard deviation (dimensionless).
+    bound's standard deviation (dimensionless). Two panels side by side, drawn for the text
+    column, with one legend for both above them.
     """
     if not isinstance(rows, Mapping) or not rows:
         raise ValueError("rows must be a non-empty mapping of estimator label to {'bias', 'sd'}")
-    fig, axes = plt.subplots(1, 2, figsize=(10.0, 3.6), sharey=False)
+    fig, axes = plt.subplots(1, 2, figsize=(COLUMN_IN, 3.6), sharey=False, layout="constrained")
     width = 0.8 / len(rows)
     top = 0.0
     for j, (label, row) in enumerate(rows.items()):
@@ -112,23 +113,24 @@ def plot_error_against_bound(rows: Mapping[str, Mapping[str, ArrayLike]]) -> Fig
         ax.set_xticks(range(3), [f"$b_{a}$" for a in _AXES])
         ax.set_xlabel("bias component [-]")
         ax.grid(alpha=0.3, axis="y")
-    axes[1].set_ylim(0.0, 1.4 * max(top, 1.0))
-    axes[1].legend(fontsize=7, loc="upper left", ncol=2)
-    fig.tight_layout()
+    axes[1].set_ylim(0.0, 1.15 * max(top, 1.0))
+    fig.legend(*axes[1].get_legend_handles_labels(), loc="outside upper center", ncols=3,
+               frameon=False)
     return fig
 
 
 def plot_field_directions(directions: Mapping[str, ArrayLike], weak: Mapping[str, ArrayLike]) -> Figure:
     """Body-frame field directions (unit vectors, (n, 3)) in three projections, with weak directions.
 
-    ``weak`` maps the same labels to a unit vector (3,) drawn as an arrow from the origin.
+    ``weak`` maps the same labels to a unit vector (3,) drawn as an arrow from the origin. Three
+    square panels side by side, drawn for the text column, with one legend above them.
     """
     if not isinstance(directions, Mapping) or not directions:
         raise ValueError("directions must be a non-empty mapping of label to (n, 3) unit vectors")
     dirs = {str(k): as_vectors(v, f"directions[{k!r}]") for k, v in directions.items()}
     if not isinstance(weak, Mapping) or set(map(str, weak)) - set(dirs):
         raise ValueError("weak must map labels of directions to (3,) vectors")
-    fig, axes = plt.subplots(1, 3, figsize=(11.0, 3.8))
+    fig, axes = plt.subplots(1, 3, figsize=(COLUMN_IN, 2.8), layout="constrained")
     pairs: Sequence[tuple[int, int]] = [(0, 1), (0, 2), (1, 2)]
     circle = np.linspace(0.0, 2 * np.pi, 200)
     for ax, (i, j) in zip(axes, pairs):
@@ -139,10 +141,11 @@ def plot_field_directions(directions: Mapping[str, ArrayLike], weak: Mapping[str
                 w = as_vectors(weak[label], f"weak[{label!r}]")
                 ax.annotate("", xy=(w[i], w[j]), xytext=(0, 0),
                             arrowprops=dict(arrowstyle="->", color=f"C{n}", lw=2))
-        ax.set(xlim=(-1.1, 1.1), ylim=(-1.1, 1.1), aspect="equal")
-        ax.set_xlabel(f"body {_AXES[i]} component [-]")
-        ax.set_ylabel(f"body {_AXES[j]} component [-]")
+        ax.set(xlim=(-1.1, 1.1), ylim=(-1.1, 1.1), aspect="equal", xticks=(-1, 0, 1),
+               yticks=(-1, 0, 1))
+        ax.set_xlabel(f"body {_AXES[i]} [-]")
+        ax.set_ylabel(f"body {_AXES[j]} [-]")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="lower left")
-    fig.tight_layout()
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside upper center", ncols=2,
+               frameon=False, markerscale=4)
     return fig

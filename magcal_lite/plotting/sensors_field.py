@@ -14,7 +14,7 @@ from matplotlib.ticker import MaxNLocator
 from numpy.typing import ArrayLike
 
 from magcal_lite._validation import as_vectors
-from magcal_lite.plotting._common import labelled_curves
+from magcal_lite.plotting._common import COLUMN_IN, labelled_curves
 
 __all__ = [
     "plot_point_clouds",
@@ -33,7 +33,7 @@ def plot_point_clouds(
     ``view="3d"`` draws each cloud in 3-D; ``view="xy"`` its projection on the x-y plane, where
     ``radius`` adds the circle of that radius about the origin (the true sphere's outline) and
     marks each cloud's mid-range centre. All panels share one scale. The figure is drawn for the
-    book's text column (about 7.4 in wide), so that its labels keep matplotlib's default size.
+    book's text column (``COLUMN_IN`` wide), so that its labels keep matplotlib's default size.
     """
     if not isinstance(clouds, Mapping) or not clouds or len(clouds) > 4:
         raise ValueError("clouds must be a mapping of one to four labels to (n, 3) arrays")
@@ -45,7 +45,7 @@ def plot_point_clouds(
     n = len(clouds)
     cols = min(n, 2)
     rows = -(-n // cols)
-    fig = plt.figure(figsize=(7.4, 3.6 * rows), layout="constrained")
+    fig = plt.figure(figsize=(COLUMN_IN, 3.6 * rows), layout="constrained")
     everything = np.concatenate(list(clouds.values()))
     lim = np.abs(everything).max() * 1.05
     ticks = MaxNLocator(nbins=4, symmetric=True).tick_values(-lim, lim)
@@ -96,18 +96,21 @@ def plot_correction_residuals(angle_deg: ArrayLike, residuals: Mapping[str, Arra
 
 
 def plot_dipole_components(u_deg: ArrayLike, field: ArrayLike, unit: str, figure_numbers: Sequence[str] = ("2.1", "2.2", "2.3")) -> Figure:
-    """The three components of eq. 2.1 against u, one panel each (the thesis's Figs 2.1-2.3)."""
+    """The three components of eq. 2.1 against u, one panel each (the thesis's Figs 2.1-2.3).
+
+    Three panels side by side, drawn for the text column; u is the argument of latitude.
+    """
     u_deg, checked = labelled_curves(u_deg, "u_deg", {"eq. 2.1": field}, "field", vectors=True)
     f = checked["eq. 2.1"]
-    fig, axes = plt.subplots(1, 3, figsize=(10, 3.0), sharex=True)
-    for ax, k, name, num in zip(axes, range(3), ("x (along track)", "y (orbit normal)", "z (radial, up)"), figure_numbers):
+    fig, axes = plt.subplots(1, 3, figsize=(COLUMN_IN, 3.0), sharex=True, layout="constrained")
+    names = ("x, along track", "y, orbit normal", "z, radial up")
+    for ax, k, name, num in zip(axes, range(3), names, figure_numbers):
         ax.plot(u_deg, f[:, k], color=f"C{k}")
-        ax.set_title(f"$M_{'xyz'[k]}$, {name}\n(thesis Fig. {num})", fontsize=9)
-        ax.set_xlabel("argument of latitude u [deg]")
+        ax.set_title(f"$M_{'xyz'[k]}$, {name}\n(thesis Fig. {num})")
+        ax.set_xlabel("u [deg]")
         ax.set_ylabel(f"field [{unit}]")
-        ax.set_xticks([0, 90, 180, 270, 360])
+        ax.set_xticks([0, 120, 240, 360])
         ax.grid(alpha=0.3)
-    fig.tight_layout()
     return fig
 
 
@@ -120,7 +123,7 @@ def plot_field_comparison(u_deg: ArrayLike, models: Mapping[str, ArrayLike], dir
     """
     _, models = labelled_curves(u_deg, "u_deg", models, "models", vectors=True)
     u_deg, direction_error_deg = labelled_curves(u_deg, "u_deg", direction_error_deg, "direction_error_deg", allow_nan=True)
-    fig, axes = plt.subplots(2, 2, figsize=(7.4, 6.2), layout="constrained")
+    fig, axes = plt.subplots(2, 2, figsize=(COLUMN_IN, 6.2), layout="constrained")
     axes = axes.ravel()
     colour = {label: f"C{j}" for j, label in enumerate(models)}
     for label, f in models.items():
@@ -145,7 +148,7 @@ def plot_field_comparison(u_deg: ArrayLike, models: Mapping[str, ArrayLike], dir
 def plot_heading_errors(heading_deg: ArrayLike, errors: Mapping[str, ArrayLike]) -> Figure:
     """Heading error (deg) against true heading (deg), one line per error source."""
     heading_deg, errors = labelled_curves(heading_deg, "heading_deg", errors, "errors", allow_nan=True)
-    fig, ax = plt.subplots(figsize=(7, 3.4))
+    fig, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
     for label, e in errors.items():
         ax.plot(heading_deg, e, label=label)
     ax.axhline(0, color="k", lw=0.6)
@@ -153,6 +156,6 @@ def plot_heading_errors(heading_deg: ArrayLike, errors: Mapping[str, ArrayLike])
     ax.set_ylabel("heading error [deg]")
     ax.set_xticks(np.arange(0, 361, 45))
     ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside upper center", ncols=min(len(errors), 3),
+               frameon=False)
     return fig

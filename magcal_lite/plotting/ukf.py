@@ -1,8 +1,8 @@
 """Figures and tables of the chapter "The unscented filter and real-time calibration without
 attitude" (``book/ukf.md``).
 
-Every figure is drawn for the book's text column (6.9 in at 100 dpi, about 690 px) and returned as
-the matplotlib ``Figure``; axes carry units. The page's tables come from
+Every figure is drawn for the book's text column (``COLUMN_IN`` wide) and returned as the
+matplotlib ``Figure``; axes carry units. The page's tables come from
 :func:`magcal_lite.tables.markdown_table`.
 """
 
@@ -17,13 +17,10 @@ from matplotlib.ticker import FixedLocator, NullLocator
 from numpy.typing import ArrayLike
 
 from magcal_lite._validation import as_float_array
+from magcal_lite.plotting._common import COLUMN_IN, panel_count
 
 __all__ = ["plot_transform_check", "plot_calibration_run", "plot_consistency_runs",
            "plot_bounds"]
-
-#: Width of the book's text column, in (at 100 dpi, about 690 px).
-COLUMN_IN = 6.9
-
 
 def _math(name: str) -> str:
     """A parameter name such as "D_xy" as mathtext, $D_{xy}$."""
@@ -57,7 +54,7 @@ def plot_transform_check(ratio: ArrayLike, errors: Mapping[str, Mapping[str, Arr
         raise ValueError(f"ratio must be 1-D and positive; got shape {r.shape}")
     if not isinstance(errors, Mapping) or not errors:
         raise ValueError("errors must be a non-empty mapping of method to {'mean': ..., 'sd': ...}")
-    fig, axes = plt.subplots(1, 2, figsize=(COLUMN_IN, 3.0), sharex=True)
+    fig, axes = plt.subplots(1, 2, figsize=(COLUMN_IN, 3.3), sharex=True, layout="constrained")
     for ax, key, title in zip(axes, ("mean", "sd"), ("mean", "standard deviation")):
         band = _curve(sampling[key], f"sampling[{key!r}]", r.shape)
         ax.fill_between(r, 1e-17, band, color="0.85", label="Monte Carlo noise (2 SE)")
@@ -69,8 +66,9 @@ def plot_transform_check(ratio: ArrayLike, errors: Mapping[str, Mapping[str, Arr
         ax.set(xlabel=r"$\sigma/|\mu|$ [-]", ylabel="relative error [-]", title=title,
                ylim=(0.5 * low, None))
         ax.grid(alpha=0.3, which="both")
-    axes[1].legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
+    # above the panels: inside, the legend would sit on the Monte Carlo band
+    fig.legend(*axes[1].get_legend_handles_labels(), loc="outside upper center", ncols=3,
+               frameon=False)
     return fig
 
 
@@ -93,11 +91,16 @@ def plot_calibration_run(t_h: ArrayLike, runs: Mapping[str, tuple[ArrayLike, Arr
     names : sequence of str
         The p parameter names.
     panels : sequence of int
-        Which parameters to draw, one panel each (four fit the column).
+        Which parameters to draw, one panel each: one to four (what the column holds).
     batch : array_like, shape (p,), optional
         The batch estimate, whose error is marked at the end of the run.
     units : sequence of str, optional
         Unit of each parameter ("nT", "-").
+
+    Raises
+    ------
+    ValueError
+        When ``panels`` names no parameter or more than four, or a parameter index out of range.
     """
     t = as_float_array(t_h, "t_h")
     th = as_float_array(truth, "truth")
@@ -106,6 +109,10 @@ def plot_calibration_run(t_h: ArrayLike, runs: Mapping[str, tuple[ArrayLike, Arr
     if t.ndim != 1 or sd_b.shape != (p,) or len(names) != p or not runs:
         raise ValueError("t_h must be 1-D, bound_sd and names must match truth, runs non-empty")
     units = list(units) if units is not None else ["-"] * p
+    panels = list(panels)
+    panel_count(len(panels), "panels")
+    if any(isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < p for i in panels):
+        raise ValueError(f"panels must hold parameter indices 0 ... {p - 1}; got {panels}")
     rows = (len(panels) + 1) // 2
     fig, axes = plt.subplots(rows, 2, figsize=(COLUMN_IN, 2.4 * rows + 0.6), sharex=True, squeeze=False)
     for ax, i in zip(axes.flat, panels):
@@ -148,7 +155,9 @@ def plot_consistency_runs(t_h: ArrayLike, panels: Mapping[str, Mapping[str, Arra
     t = as_float_array(t_h, "t_h")
     if not isinstance(panels, Mapping) or not panels or set(bounds) != set(panels):
         raise ValueError("panels must be a non-empty mapping, and bounds must give (lower, upper) for each")
-    fig, axes = plt.subplots(1, len(panels), figsize=(COLUMN_IN, 3.0), squeeze=False)
+    panel_count(len(panels), "panels", most=2)  # side by side: two fit the column
+    fig, axes = plt.subplots(1, len(panels), figsize=(COLUMN_IN, 3.3), squeeze=False,
+                             layout="constrained")
     for ax, (title, curves) in zip(axes[0], panels.items()):
         for j, (label, values) in enumerate(curves.items()):
             ax.semilogy(t, _curve(values, f"panels[{title!r}][{label!r}]", t.shape), color=f"C{j}", lw=1.0,
@@ -158,8 +167,8 @@ def plot_consistency_runs(t_h: ArrayLike, panels: Mapping[str, Mapping[str, Arra
         ax.axhline(hi, color="k", ls="--", lw=1)
         ax.set(xlabel="time [h]", ylabel=f"average {title} [-]")
         ax.grid(alpha=0.3, which="both")
-    axes[0][0].legend(fontsize=8)
-    fig.tight_layout()
+    fig.legend(*axes[0][0].get_legend_handles_labels(), loc="outside upper center",
+               ncols=4, frameon=False)
     return fig
 
 
