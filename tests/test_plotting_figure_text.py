@@ -1,7 +1,7 @@
 """The figures' text as the book's reader sees it: each PNG the pages show records the size of its
 smallest text of any kind (ticks, labels, titles, legends, annotations), the layout rule reads
-that record (and fails a figure shown too small or without one), and no figure of the book has
-more than four panels."""
+that record (and fails a figure shown too small or without one), no figure of the book has more
+than four panels, and no legend sits on the data."""
 
 from __future__ import annotations
 
@@ -19,9 +19,17 @@ import numpy as np
 import PIL.Image
 import pytest
 
+from magcal_lite import ann
 from magcal_lite.plotting import _display
+from magcal_lite.plotting import ann as ann_plots
+from magcal_lite.plotting import attitude_determination as ad_plots
+from magcal_lite.plotting import comparison as comparison_plots
 from magcal_lite.plotting import ekf as ekf_plots
+from magcal_lite.plotting import kalman as kalman_plots
+from magcal_lite.plotting import least_squares as lsq_plots
 from magcal_lite.plotting import sensors_field
+from magcal_lite.plotting import ukf as ukf_plots
+from magcal_lite.plotting._common import COLUMN_IN, MAX_PANELS
 
 
 @pytest.fixture(autouse=True)
@@ -204,3 +212,90 @@ def test_the_split_figures_name_a_bad_state_argument():
             ekf_plots.plot_attitude_runs(t, {"run": x}, states=states)
     plt.close("all")
 
+
+# --- at most four panels, whatever the input -------------------------------------------------
+
+def _five(value):
+    return {f"panel {k}": value for k in range(MAX_PANELS + 1)}
+
+
+@pytest.mark.parametrize("draw, named", [
+    (lambda: ekf_plots.plot_covariance_diagonal(T, _five(np.abs(X) + 1e-3)), "p_diags"),
+    (lambda: ekf_plots.plot_consistency(T, _five(T + 1.0), dict.fromkeys(_five(0), 3), 10), "averages"),
+    (lambda: ann_plots.plot_activations(T, [ann.Activation("tanh")] * 5), "activations"),
+    (lambda: ukf_plots.plot_calibration_run(
+        T, {"UKF": (np.ones((T.size, 6)), np.ones((T.size, 6)))}, np.zeros(6), np.ones(6),
+        [f"b_{k}" for k in range(6)], range(5)), "panels"),
+    (lambda: ukf_plots.plot_consistency_runs(T, _five({"a": T + 1.0}), _five((0.5, 2.0))), "panels"),
+    (lambda: kalman_plots.plot_consistency(T, _five({"a": T + 1.0}), _five((0.5, 2.0))), "panels"),
+    (lambda: ad_plots.plot_attitude_error_orbit(T, _five({"a": T + 1.0}), np.ones(T.size, bool)),
+     "panels"),
+    (lambda: sensors_field.plot_point_clouds(_five(V3), unit="nT"), "clouds"),
+], ids=["covariance", "ekf-consistency", "activations", "ukf-run", "ukf-consistency",
+        "kalman-consistency", "attitude-orbit", "clouds"])
+def test_a_figure_that_would_need_more_than_four_panels_is_refused(draw, named):
+    with pytest.raises(ValueError, match=named):
+        draw()
+
+
+def test_up_to_four_panels_are_drawn_two_a_row():
+    fig = ekf_plots.plot_covariance_diagonal(T, {f"f{k}": np.abs(X) + 1e-3 for k in range(3)})
+    shown = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(shown) == 3 and len({round(ax.get_position().x0, 3) for ax in shown}) == 2
+    fig = ann_plots.plot_activations(T, [ann.Activation("tanh")] * 4)
+    assert len(fig.axes) == 4
+    with pytest.raises(ValueError, match="panels must hold parameter indices"):
+        ukf_plots.plot_calibration_run(T, {"UKF": (np.ones((T.size, 3)), np.ones((T.size, 3)))},
+                                       np.zeros(3), np.ones(3), ["a", "b", "c"], [0, 3])
+
+
+# --- drawn for the column, legends beside the data, never on it -------------------------------
+
+_ROWS = {"plain": {"bias": np.array([0.5, 0.4, 0.6]), "sd": np.array([1.4, 1.5, 1.3])},
+         "Gauss-Newton": {"bias": np.zeros(3), "sd": np.ones(3)}}
+_REDRAWN = {
+    "covariance": lambda: ekf_plots.plot_covariance_diagonal(
+        T, {"EKF1": np.abs(X) + 1e-3, "EKF2": np.abs(X) + 1e-2}),
+    "error-bound": lambda: lsq_plots.plot_error_against_bound(_ROWS),
+    "directions": lambda: lsq_plots.plot_field_directions(
+        {"orbit": V3 / np.linalg.norm(V3, axis=1, keepdims=True)}, {"orbit": np.array([0.0, 1.0, 0.0])}),
+    "cycle": kalman_plots.plot_kalman_cycle,
+    "kalman-consistency": lambda: kalman_plots.plot_consistency(
+        T, {"NEES": {"true": T + 1.0, "Q/100": T + 3.0}, "NIS": {"true": T + 2.0}},
+        {"NEES": (0.5, 2.0), "NIS": (0.5, 2.0)}),
+    "dipole": lambda: sensors_field.plot_dipole_components(T, V3, unit="G"),
+    "filter-states": lambda: ekf_plots.plot_filter_states(T, X, X, X, X, state=3),
+}
+
+
+@pytest.mark.parametrize("name", list(_REDRAWN))
+def test_a_redrawn_figure_fits_the_column_with_readable_text(name):
+    fig = _REDRAWN[name]()
+    png = base64.b64decode(_display.figure_png(fig))
+    with PIL.Image.open(io.BytesIO(png)) as image:
+        natural = image.size[0]
+    assert fig.get_figwidth() == COLUMN_IN and fig.dpi == 100
+    # The tight bounding box (what the page shows) stays within the column's 740 px at 1366 px:
+    # shown at its natural size, so its smallest text is pt * 100 / 72 px on screen.
+    assert natural <= COLUMN_IN * fig.dpi + 20
+    assert float(_display.png_text(png)[_display.TEXT_PT_KEY]) * fig.dpi / 72 >= layout_audit.MIN_TEXT_PX
+    legends = [*fig.legends, *(ax.get_legend() for ax in fig.axes if ax.get_legend())]
+    renderer = fig.canvas.get_renderer()
+    for legend in legends:
+        box = legend.get_window_extent(renderer)
+        for ax in fig.axes:
+            if ax.get_visible() and ax.axison:
+                assert not box.overlaps(ax.get_window_extent(renderer)), f"{name}: legend on a panel"
+
+
+def test_the_bias_summary_legend_sits_above_the_panels():
+    class Summary:
+        mean = np.array([1.0, 2.0, 3.0])
+        sd = np.array([0.1, 0.1, 0.1])
+
+    fig = comparison_plots.plot_bias_summary({"truth": Summary(), "EKF1+LS": Summary()},
+                                             np.array([1.0, 2.0, 3.0]), np.ones(3))
+    fig.draw_without_rendering()
+    (legend,) = fig.legends
+    box = legend.get_window_extent()
+    assert all(box.y0 >= ax.get_window_extent().y1 - 1 for ax in fig.axes)
