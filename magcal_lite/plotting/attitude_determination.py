@@ -138,7 +138,8 @@ def plot_error_cloud(errors_rad: ArrayLike, covariance_rad2: ArrayLike, *, frame
         ax.set_xlabel(f"about {axis_names[i]} [arcmin]")
         ax.set_ylabel(f"about {axis_names[j]} [arcmin]")
         ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="upper right", markerscale=4)
+    # above the left panel, outside it: inside, any corner holds Monte Carlo points
+    axes[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncols=2, markerscale=4, frameon=False)
     return _finish(fig)
 
 

@@ -156,6 +156,6 @@ def plot_heading_errors(heading_deg: ArrayLike, errors: Mapping[str, ArrayLike])
     ax.set_ylabel("heading error [deg]")
     ax.set_xticks(np.arange(0, 361, 45))
     ax.grid(alpha=0.3)
-    fig.legend(*ax.get_legend_handles_labels(), loc="outside upper center", ncols=min(len(errors), 3),
-               frameon=False)
+    columns = len(errors) if len(errors) <= 3 else -(-len(errors) // 2)  # four: two rows of two
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside upper center", ncols=columns, frameon=False)
     return fig
