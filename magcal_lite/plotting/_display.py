@@ -43,8 +43,9 @@ def _drawn_texts(artist: Artist) -> Iterator[Text]:
     """The visible, non-empty texts that drawing ``artist`` draws (itself and its children).
 
     An invisible artist hides its children; an axes turned off (``ax.axis("off")``) draws no
-    axis and no spine (a 3-D axes: no axis after ``ax.set_axis_off()``); an axis draws only the tick labels of the ticks its locators chose
-    (those inside the view), its label and its offset text.
+    axis and no spine (a 3-D axes: no axis after ``ax.set_axis_off()``); an axis draws only the
+    tick labels of the ticks its locators chose (those inside the view), its label and its offset
+    text.
     """
     if not artist.get_visible():
         return
