@@ -71,12 +71,14 @@ def plot_point_clouds(
             centre = (c.max(axis=0) + c.min(axis=0)) / 2
             flat.plot(centre[0], centre[1], "r+", ms=10, mew=2, label="centre")
         flat.set(xlim=(-lim, lim), ylim=(-lim, lim), aspect="equal", xticks=ticks, yticks=ticks)
-        flat.set_title(f"{label}: x-y projection")
+        flat.set_title(f"{label}\nx-y projection")  # two lines: a long label stays in the panel
         flat.set_xlabel(f"$m_x$ [{unit}]")
         flat.set_ylabel(f"$m_y$ [{unit}]")
         flat.grid(alpha=0.3)
-        if k == 0:
-            flat.legend(loc="lower left", fontsize=9)
+    if view == "xy":  # one legend above the panels: in a corner it would cover readings
+        legend = fig.legend(*fig.axes[0].get_legend_handles_labels(), loc="outside upper center",
+                            ncols=3, frameon=False)
+        legend.legend_handles[0].set_sizes([20])  # the readings' dot, large enough to see
     return fig
 
 
