@@ -126,7 +126,7 @@ def png_facts(path: pathlib.Path) -> tuple[float | None, float | None]:
     return dpi, None if text_pt is None else float(text_pt)
 
 
-def tick_px(figure: dict, page_file: pathlib.Path) -> tuple[pathlib.Path, float | None, str | None] | None:
+def text_px(figure: dict, page_file: pathlib.Path) -> tuple[pathlib.Path, float | None, str | None] | None:
     """(PNG path, its smallest text's px on screen, why it cannot be measured) of one shown figure.
 
     None for an image that is not a local PNG (or not laid out); px is None when the PNG lacks
@@ -151,7 +151,7 @@ def figure_findings(figures: list[dict], page_file: pathlib.Path) -> list[Findin
     """Figures whose smallest text is under MIN_TEXT_PX on screen, or cannot be measured."""
     out = []
     for figure in figures:
-        measured = tick_px(figure, page_file)
+        measured = text_px(figure, page_file)
         if measured is None:
             continue
         path, px, why = measured

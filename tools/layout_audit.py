@@ -1,8 +1,8 @@
 """How the built book fits its column (``make audit``): per page, every display equation wider
 than the column at 1366 px, every code block and output that scrolls sideways at 1366 px, the
-page if it scrolls sideways at 390 px, and every figure whose tick labels are under 9 px on
-screen at 1366 px (and each page's smallest tick label, px). The measurements are those of tests/layout_audit.py, which says how each is
-taken.
+page if it scrolls sideways at 390 px, and every figure whose smallest text (tick labels,
+legends, labels, titles) is under 9 px on screen at 1366 px (and each page's smallest figure
+text, px). The measurements are those of tests/layout_audit.py, which says how each is taken.
 
 Usage::
 
@@ -27,7 +27,7 @@ import layout_audit as la  # noqa: E402
 
 
 def audit(pages: list[str], smallest: dict[str, float | None]) -> dict[str, list[la.Finding] | BaseException]:
-    """The findings of every page; ``smallest`` receives each page's smallest tick label (px)."""
+    """The findings of every page; ``smallest`` receives each page's smallest figure text (px)."""
     rules = set(la.RULES)
     with bb.serve_book() as base_url:
 
@@ -36,7 +36,7 @@ def audit(pages: list[str], smallest: dict[str, float | None]) -> dict[str, list
             page = await bb.open_page(context, bb.page_url(base_url, rel), log)
             found = await la.measure_desktop(page, bb.ROOT / rel, rules)
             sizes = [m[1] for f in await page.evaluate(la.FIGURES)
-                     if (m := la.tick_px(f, bb.ROOT / rel)) and m[1] is not None]
+                     if (m := la.text_px(f, bb.ROOT / rel)) and m[1] is not None]
             smallest[rel] = min(sizes) if sizes else None
             await page.set_viewport_size(bb.PHONE)
             await page.wait_for_timeout(300)
@@ -82,7 +82,7 @@ def main(argv: list[str]) -> int:
         print(f"  {rel:<{width}}  " + "  ".join(f"{count[rule]:>{len(rule)}}" for rule in la.RULES))
     overall = sum(counts.values(), Counter())
     print(f"  {'all pages':<{width}}  " + "  ".join(f"{overall[rule]:>{len(rule)}}" for rule in la.RULES))
-    print("\nSmallest tick label on screen at 1366 px (px; pages with figures):")
+    print("\nSmallest figure text on screen at 1366 px (px; pages with figures):")
     for rel in pages:
         if smallest.get(rel) is not None:
             print(f"  {rel:<{width}}  {smallest[rel]:5.1f}")
