@@ -299,3 +299,37 @@ def test_the_bias_summary_legend_sits_above_the_panels():
     (legend,) = fig.legends
     box = legend.get_window_extent()
     assert all(box.y0 >= ax.get_window_extent().y1 - 1 for ax in fig.axes)
+
+
+# Figures with their own font sizes (legends and tick labels set in points): each one's
+# smallest text, as its PNG records it, is readable at its natural size, and it fits the column.
+_SIZED = {
+    "ukf-run": lambda: ukf_plots.plot_calibration_run(
+        T, {"UKF": (np.ones((T.size, 3)), np.full((T.size, 3), 0.5))}, np.zeros(3), np.ones(3),
+        ["b_x", "b_y", "b_z"], [0, 1, 2], batch=np.zeros(3)),
+    "ukf-bounds": lambda: ukf_plots.plot_bounds(
+        ["b_x", "b_y", "b_z"], {"1 h": np.ones(3), "10 h": np.full(3, 0.3)}, np.full(3, 2.0)),
+    "residuals": lambda: sensors_field.plot_correction_residuals(
+        T, {"hard iron": T + 1.0, "full": T + 2.0}, unit="nT"),
+    "rmse-ratio": lambda: comparison_plots.plot_rmse_ratio(
+        {"GYRO+LS": [1.0, 2.0, 3.0], "EKF1+LS": [1.1, 1.2, 1.3]}),
+    "stream": lambda: ann_plots.plot_stream_positions(np.array([5.0, 25.0, 65.0]), 5, 20),
+}
+
+
+@pytest.mark.parametrize("name", list(_SIZED))
+def test_a_figure_with_its_own_font_sizes_is_readable_in_the_column(name):
+    fig = _SIZED[name]()
+    png = base64.b64decode(_display.figure_png(fig))
+    with PIL.Image.open(io.BytesIO(png)) as image:
+        natural = image.size[0]
+    assert natural <= COLUMN_IN * 100 + 20, f"{name}: {natural} px wide"
+    shown_px = float(_display.png_text(png)[_display.TEXT_PT_KEY]) * fig.dpi / 72 * min(1, 740 / natural)
+    assert shown_px >= layout_audit.MIN_TEXT_PX, f"{name}: smallest text {shown_px:.1f} px"
+
+
+def test_side_by_side_consistency_panels_stop_at_two():
+    three = {k: {"a": T + 1.0} for k in ("NEES", "NIS", "NEES/3")}
+    with pytest.raises(ValueError, match="panels gives 3 panels"):
+        ukf_plots.plot_consistency_runs(T, three, dict.fromkeys(three, (0.5, 2.0)))
+
