@@ -333,3 +333,9 @@ def test_side_by_side_consistency_panels_stop_at_two():
     with pytest.raises(ValueError, match="panels gives 3 panels"):
         ukf_plots.plot_consistency_runs(T, three, dict.fromkeys(three, (0.5, 2.0)))
 
+
+def test_bad_input_names_the_argument():
+    with pytest.raises(TypeError, match="activations must be a sequence"):
+        ann_plots.plot_activations(T, ann.Activation("tanh"))
+    with pytest.raises(ValueError, match="t_h must be 1-D"):
+        ukf_plots.plot_consistency_runs(T[:, None], {"NEES": {"a": T}}, {"NEES": (0.5, 2.0)})

@@ -5,7 +5,7 @@ Every function returns the matplotlib ``Figure`` it drew; axes carry units.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -30,10 +30,15 @@ def plot_activations(n: ArrayLike, activations: Sequence[Activation]) -> Figure:
     ValueError
         When ``n`` is not 1-D, or ``activations`` is empty, holds more than four (more panels
         than the column holds) or holds something else than ``Activation``.
+    TypeError
+        When ``activations`` is a single ``Activation`` or not a sequence.
     """
     n = as_float_array(n, "n")
     if n.ndim != 1:
         raise ValueError(f"n must be 1-D; got shape {n.shape}")
+    if isinstance(activations, Activation) or not isinstance(activations, Iterable):
+        raise TypeError("activations must be a sequence of magcal_lite.ann.Activation; got "
+                        f"{type(activations).__name__} (wrap a single one in a list)")
     acts = list(activations)
     if not acts or not all(isinstance(a, Activation) for a in acts):
         raise ValueError("activations must be a non-empty sequence of magcal_lite.ann.Activation")

@@ -153,6 +153,8 @@ def plot_consistency_runs(t_h: ArrayLike, panels: Mapping[str, Mapping[str, Arra
     maps it to its (lower, upper) bounds. Time in hours.
     """
     t = as_float_array(t_h, "t_h")
+    if t.ndim != 1:
+        raise ValueError(f"t_h must be 1-D, one time per step, h; got shape {t.shape}")
     if not isinstance(panels, Mapping) or not panels or set(bounds) != set(panels):
         raise ValueError("panels must be a non-empty mapping, and bounds must give (lower, upper) for each")
     panel_count(len(panels), "panels", most=2)  # side by side: two fit the column
