@@ -9,10 +9,16 @@ writes such tokens as plain text: the page looks the same, in both schemes, with
 for the browser, for a screen reader and for the accessibility check to walk. Which types are
 plain is computed from the theme's two styles when the builder starts, so a style that colours
 names keeps their spans.
+
+Plain text in a ``<pre>`` takes the theme's text colour (``--pst-color-text-base``, #222832 in
+light mode), not the style's (#080808), so a block whose tokens were written as plain text gets
+the class ``plain-tokens``, and ``plain_tokens.css`` (written into the build's ``_static/``)
+gives that block's ``<pre>`` the style's text colour in each scheme: what the spans drew.
 """
 
 from __future__ import annotations
 
+import pathlib
 from collections.abc import Iterable, Iterator
 from typing import Any
 
@@ -22,8 +28,12 @@ from pygments.styles import get_style_by_name
 from pygments.token import STANDARD_TYPES, Text, _TokenType
 from pygments.util import ClassNotFound
 
-#: pydata-sphinx-theme's options naming the styles of its light and dark schemes.
-STYLE_OPTIONS = ("pygments_light_style", "pygments_dark_style")
+#: pydata-sphinx-theme's options naming the styles of its light and dark schemes, and the value
+#: of ``data-theme`` on the page's root that selects each.
+STYLE_OPTIONS = {"light": "pygments_light_style", "dark": "pygments_dark_style"}
+#: The class of a code block with tokens written as plain text, and its stylesheet.
+BLOCK_CLASS = "plain-tokens"
+CSS_FILE = "plain_tokens.css"
 
 
 def drawn_as_text(styles: Iterable[StyleMeta]) -> frozenset[_TokenType]:
@@ -51,7 +61,14 @@ class PlainTokensFormatter(HtmlFormatter):
     plain: frozenset[_TokenType] = frozenset()
 
     def format_unencoded(self, tokensource: Iterable[tuple[_TokenType, str]], outfile: Any) -> None:
-        super().format_unencoded(self._as_text(tokensource), outfile)
+        tokens = list(tokensource)
+        cssclass = self.cssclass
+        if any(ttype in self.plain for ttype, _ in tokens):
+            self.cssclass = f"{cssclass} {BLOCK_CLASS}".strip()
+        try:
+            super().format_unencoded(self._as_text(tokens), outfile)
+        finally:
+            self.cssclass = cssclass
 
     def _as_text(self, tokens: Iterable[tuple[_TokenType, str]]) -> Iterator[tuple[_TokenType, str]]:
         plain = self.plain
@@ -65,20 +82,31 @@ def formatter_for(styles: Iterable[StyleMeta]) -> type[PlainTokensFormatter]:
     return type("PlainTokensFormatter", (PlainTokensFormatter,), {"plain": plain})
 
 
-def theme_styles(app: Any) -> list[StyleMeta] | None:
-    """The theme's light and dark Pygments styles, or None when one of them cannot be loaded."""
+def theme_styles(app: Any) -> dict[str, StyleMeta] | None:
+    """The theme's Pygments style of each scheme ("light", "dark"), or None when one of them
+    cannot be loaded."""
     from pydata_sphinx_theme.utils import get_theme_options_dict
 
     options = get_theme_options_dict(app)
     defaults = app.builder.theme.get_options() if getattr(app.builder, "theme", None) else {}
-    styles = []
-    for key in STYLE_OPTIONS:
+    styles = {}
+    for scheme, key in STYLE_OPTIONS.items():
         name = options.get(key) or defaults.get(key)
         try:
-            styles.append(get_style_by_name(name))
+            styles[scheme] = get_style_by_name(name)
         except (ClassNotFound, TypeError):
             return None  # the theme falls back to other styles: keep every span
     return styles
+
+
+def stylesheet(styles: dict[str, StyleMeta]) -> str:
+    """The rules that give a ``plain-tokens`` block's text its style's plain-text colour, per scheme."""
+    rules = []
+    for scheme, style in styles.items():
+        colour = style.style_for_token(Text)["color"]
+        if colour:
+            rules.append(f'html[data-theme="{scheme}"] div.highlight.{BLOCK_CLASS} > pre {{ color: #{colour}; }}')
+    return "\n".join(rules) + "\n"
 
 
 def use_formatter(app: Any) -> None:
@@ -87,9 +115,20 @@ def use_formatter(app: Any) -> None:
         return
     styles = theme_styles(app)
     if styles is not None:
-        highlighter.formatter = formatter_for(styles)
+        highlighter.formatter = formatter_for(styles.values())
+        app.builder.plain_tokens_css = stylesheet(styles)
+
+
+def write_stylesheet(app: Any, exception: Exception | None) -> None:
+    css = getattr(app.builder, "plain_tokens_css", None)
+    if exception is None and css is not None:
+        static = pathlib.Path(app.outdir) / "_static"
+        static.mkdir(parents=True, exist_ok=True)
+        (static / CSS_FILE).write_text(css, encoding="utf-8")
 
 
 def setup(app: Any) -> dict[str, bool]:
     app.connect("builder-inited", use_formatter)
+    app.connect("build-finished", write_stylesheet)
+    app.add_css_file(CSS_FILE)
     return {"parallel_read_safe": True, "parallel_write_safe": True}

@@ -165,9 +165,12 @@ AXE_RUN = """async ([tags, rules]) => {
     // container, not those. Walking them still costs axe a third of its time, so while it runs
     // each drawing is swapped for an empty box of the same size, its copy for screen readers
     // (clipped to a pixel) for a copy holding its text only, and both are put back afterwards.
-    // A formula with a link or a keyboard stop inside (\\href) stays, as axe may look into it.
+    // A formula with a link or a keyboard stop inside (\\href), in its drawing or its copy,
+    // stays as it is, as axe may look into it.
+    const reachable = (el) => el && el.querySelector("a[href], [tabindex]");
+    const copyOf = (math) => math.parentElement.querySelector(":scope > mjx-assistive-mml");
     const drawings = Array.from(document.querySelectorAll("mjx-container > mjx-math"))
-        .filter((math) => !math.querySelector("a[href], [tabindex]"));
+        .filter((math) => !reachable(math) && !reachable(copyOf(math)));
     const boxes = drawings.map((math) => math.getBoundingClientRect());
     const standIns = drawings.map((math, i) => {
         const box = document.createElement("mjx-stand-in");
@@ -175,7 +178,7 @@ AXE_RUN = """async ([tags, rules]) => {
             `height: ${boxes[i].height}px; vertical-align: ${getComputedStyle(math).verticalAlign}`;
         return box;
     });
-    const copies = drawings.map((math) => math.parentElement.querySelector(":scope > mjx-assistive-mml"));
+    const copies = drawings.map(copyOf);
     const textCopies = copies.map((copy) => {
         if (!copy) return null;
         const text = copy.cloneNode(false);  // its attributes and its text, without the MathML

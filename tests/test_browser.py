@@ -582,17 +582,23 @@ def test_dark_desktop_frame(browser: Browser | None, base_url: str | None) -> No
 # grey text beside the formulas, and display formulas that scroll but are no keyboard stop.
 STAND_IN_FAULTS = ("p, li { color: #aaa !important; } mjx-container[display=true] "
                    "{ overflow-x: auto !important; max-width: 40px !important; }")
-FAULTY_PAGE = "book/ekf.html"
-# One of those formulas gets a link inside its drawing (as \\href makes): it scrolls, but a
-# reader can Tab to the link, so axe must not report it; its drawing must stay while axe runs.
+FAULTY_PAGE = "book/least_squares.html"  # four display formulas: two planted below, two not
+# One of those formulas gets a link inside its drawing (as \\href makes), another a keyboard stop
+# in its copy for screen readers: both scroll, but a reader can Tab into them, so axe must not
+# report them, and they must stay as they are while axe runs.
 PLANT_LINK = """() => {
-    const math = document.querySelector("mjx-container[display=true] > mjx-math");
-    math.parentElement.id = "formula-with-link";
-    math.prepend(Object.assign(document.createElement("a"), {href: "#", textContent: "x"}));
+    const [first, second] = document.querySelectorAll("mjx-container[display=true]");
+    first.id = "formula-with-link";
+    first.querySelector(":scope > mjx-math").prepend(
+        Object.assign(document.createElement("a"), {href: "#", textContent: "x"}));
+    second.id = "formula-with-stop";
+    second.querySelector(":scope > mjx-assistive-mml math").setAttribute("tabindex", "0");
 }"""
 SWAPPABLE = """() => [document.querySelectorAll("mjx-container > mjx-math").length,
     document.querySelectorAll("mjx-container > mjx-assistive-mml").length,
-    document.querySelectorAll("#formula-with-link > mjx-math > a[href]").length]"""
+    document.querySelectorAll("#formula-with-link > mjx-math > a[href]").length,
+    document.querySelectorAll("#formula-with-stop > mjx-assistive-mml math[tabindex]").length,
+    document.querySelectorAll("mjx-container[display=true]").length]"""
 
 
 def test_axe_finds_faults_beside_formulas_while_their_drawings_are_swapped_out(
@@ -608,11 +614,12 @@ def test_axe_finds_faults_beside_formulas_while_their_drawings_are_swapped_out(
                       "(el) => el.removeAttribute('tabindex'))")
         page.evaluate(PLANT_LINK)
         before = page.evaluate(SWAPPABLE)
-        assert before[0] > 1 and before[1] == before[0] and before[2] == 1, before
+        assert before[1] == before[0] and before[2:4] == [1, 1] and before[4] > 2, before
         page.evaluate(bb.axe_script().source)
         found = {v["id"]: v["nodes"] for v in page.evaluate(bb.AXE_RUN, [bb.AXE_TAGS, None])}
         assert {"color-contrast", "scrollable-region-focusable"} <= set(found), found
-        assert not any("formula-with-link" in node for node in found["scrollable-region-focusable"])
+        reported = found["scrollable-region-focusable"]
+        assert not any("formula-with-link" in node or "formula-with-stop" in node for node in reported), reported
         assert page.evaluate(SWAPPABLE) == before and page.evaluate(STAND_INS_LEFT) == 0
 
 
@@ -767,3 +774,37 @@ def test_equations_table_reads_on_a_phone(browser: Browser | None, base_url: str
         assert layout["page"] <= 1, f"{EQUATIONS_PAGE} is {layout['page']} px wider than the phone"
         assert not layout["scrolls"], "the table scrolls sideways: " + "; ".join(layout["scrolls"])
         assert not layout["broken"], "names broken inside a word: " + "; ".join(layout["broken"][:10])
+
+
+# --- code colours --------------------------------------------------------------------------------
+
+# The colour of the text of each code block whose names and punctuation are written as plain
+# text (_ext/plain_tokens.py), and of its operators (which keep their spans), in the scheme set.
+CODE_COLOURS = """(mode) => {
+    document.documentElement.dataset.theme = mode;
+    document.documentElement.dataset.mode = mode;
+    return Array.from(document.querySelectorAll("div.highlight.plain-tokens > pre"), (pre) => ({
+        text: getComputedStyle(pre).color,
+        operator: (pre.querySelector("span.o") && getComputedStyle(pre.querySelector("span.o")).color) || null,
+    }));
+}"""
+
+
+def _rgb(hex_colour: str) -> str:
+    return "rgb({}, {}, {})".format(*(int(hex_colour[i:i + 2], 16) for i in (0, 2, 4)))
+
+
+def test_code_draws_names_in_the_colour_their_spans_had(browser: Browser | None, base_url: str | None) -> None:
+    """In light and dark mode, a name in code is drawn in the colour the highlighting style gives
+    names (the colour of the span it no longer has), and an operator in the style's own colour."""
+    from pygments.styles import get_style_by_name
+    from pygments.token import Name, Operator
+
+    schemes = {"light": get_style_by_name("a11y-high-contrast-light"), "dark": get_style_by_name("a11y-high-contrast-dark")}
+    with _SyncOpen(browser, base_url and bb.page_url(base_url, NAV_PAGE), viewport=bb.DESKTOP) as opened:
+        for mode, style in schemes.items():
+            blocks = opened.page.evaluate(CODE_COLOURS, mode)
+            assert len(blocks) > 5, f"{NAV_PAGE}: {len(blocks)} code blocks with plain-text names"
+            assert {b["text"] for b in blocks} == {_rgb(style.style_for_token(Name)["color"])}, (mode, blocks[:3])
+            operators = {b["operator"] for b in blocks} - {None}
+            assert operators == {_rgb(style.style_for_token(Operator)["color"])}, (mode, operators)

@@ -49,6 +49,19 @@ def test_names_and_punctuation_of_the_theme_lose_their_spans_and_the_text_stays(
     assert not {"n", "p", "nn"} & _classes(after)
     assert {"kn", "o", "c1", "mi"} <= _classes(after)
     assert after.count("<span") < before.count("<span") / 2
+    assert after.startswith('<div class="highlight plain-tokens">') and before.startswith('<div class="highlight">')
+    text_only = highlight("just words\n", get_lexer_by_name("text"), plain_tokens.formatter_for(styles)())
+    assert text_only.startswith('<div class="highlight">')  # nothing written as plain text: no class
+
+
+def test_the_stylesheet_gives_plain_text_the_colour_the_spans_had_in_each_scheme(plain_tokens) -> None:
+    """The theme draws plain text in a <pre> in its own colour: the block's rule restores the style's."""
+    styles = dict(zip(("light", "dark"), (get_style_by_name(name) for name in THEME), strict=True))
+    rules = plain_tokens.stylesheet(styles).splitlines()
+    assert len(rules) == 2
+    for rule, (scheme, style) in zip(rules, styles.items(), strict=True):
+        name_colour = style.style_for_token(Name)["color"]
+        assert rule == f'html[data-theme="{scheme}"] div.highlight.plain-tokens > pre {{ color: #{name_colour}; }}'
 
 
 class _ColouredNames(Style):
