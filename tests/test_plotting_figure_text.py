@@ -268,12 +268,17 @@ _REDRAWN = {
 }
 
 
+def _png_and_width(fig) -> tuple[bytes, int]:
+    """The PNG the book shows of ``fig``, and its width in pixels."""
+    png = base64.b64decode(_display.figure_png(fig))
+    with PIL.Image.open(io.BytesIO(png)) as image:
+        return png, image.size[0]
+
+
 @pytest.mark.parametrize("name", list(_REDRAWN))
 def test_a_redrawn_figure_fits_the_column_with_readable_text(name):
     fig = _REDRAWN[name]()
-    png = base64.b64decode(_display.figure_png(fig))
-    with PIL.Image.open(io.BytesIO(png)) as image:
-        natural = image.size[0]
+    png, natural = _png_and_width(fig)
     assert fig.get_figwidth() == COLUMN_IN and fig.dpi == 100
     # The tight bounding box (what the page shows) stays within the column's 740 px at 1366 px:
     # shown at its natural size, so its smallest text is pt * 100 / 72 px on screen.
@@ -320,9 +325,7 @@ _SIZED = {
 @pytest.mark.parametrize("name", list(_SIZED))
 def test_a_figure_with_its_own_font_sizes_is_readable_in_the_column(name):
     fig = _SIZED[name]()
-    png = base64.b64decode(_display.figure_png(fig))
-    with PIL.Image.open(io.BytesIO(png)) as image:
-        natural = image.size[0]
+    png, natural = _png_and_width(fig)
     assert natural <= COLUMN_IN * 100 + 20, f"{name}: {natural} px wide"
     shown_px = float(_display.png_text(png)[_display.TEXT_PT_KEY]) * fig.dpi / 72 * min(1, 740 / natural)
     assert shown_px >= layout_audit.MIN_TEXT_PX, f"{name}: smallest text {shown_px:.1f} px"
