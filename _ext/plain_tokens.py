@@ -4,7 +4,7 @@ Pygments wraps every token of a code block in a ``<span>`` of its type's class, 
 that the book's two colour schemes draw exactly like the block's plain text: in the theme's
 styles (``a11y-high-contrast-light`` and ``-dark``) names and punctuation (``n``, ``nn``, ``nx``,
 ``p``, ``pm``) have the plain text's colour and no weight or slant of their own. Those spans are
-about half of all the spans of the book's pages (32 000 of 66 000). This extension's formatter
+about half of all the spans of the book's pages (31 000 of 66 000). This extension's formatter
 writes such tokens as plain text: the page looks the same, in both schemes, with fewer elements
 for the browser, for a screen reader and for the accessibility check to walk. Which types are
 plain is computed from the theme's two styles when the builder starts, so a style that colours
