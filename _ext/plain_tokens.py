@@ -116,7 +116,8 @@ def use_formatter(app: Any) -> None:
     styles = theme_styles(app)
     if styles is not None:
         highlighter.formatter = formatter_for(styles.values())
-        app.builder.plain_tokens_css = stylesheet(styles)
+    # Every page links the stylesheet: without the styles it is empty, as no block has the class.
+    app.builder.plain_tokens_css = stylesheet(styles) if styles is not None else ""
 
 
 def write_stylesheet(app: Any, exception: Exception | None) -> None:

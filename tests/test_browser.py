@@ -586,7 +586,7 @@ FAULTY_PAGE = "book/least_squares.html"  # four display formulas: two planted be
 # One of those formulas gets a link inside its drawing (as \\href makes), another a keyboard stop
 # in its copy for screen readers: both scroll, but a reader can Tab into them, so axe must not
 # report them, and they must stay as they are while axe runs.
-PLANT_LINK = """() => {
+PLANT_KEYBOARD_STOPS = """() => {
     const [first, second] = document.querySelectorAll("mjx-container[display=true]");
     first.id = "formula-with-link";
     first.querySelector(":scope > mjx-math").prepend(
@@ -604,15 +604,15 @@ SWAPPABLE = """() => [document.querySelectorAll("mjx-container > mjx-math").leng
 def test_axe_finds_faults_beside_formulas_while_their_drawings_are_swapped_out(
         browser: Browser | None, base_url: str | None) -> None:
     """The swap in bb.AXE_RUN hides nothing from axe that it checks, and puts every formula
-    back: the faults above are found, a scrolling formula with a link inside is not reported,
-    and the page has as many drawings and copies for screen readers after as before."""
+    back: the faults above are found, the two scrolling formulas a reader can Tab into are not
+    reported, and the page has as many drawings and copies for screen readers after as before."""
     with _SyncOpen(browser, base_url and bb.page_url(base_url, FAULTY_PAGE),
                    viewport=bb.PHONE) as opened:
         page = opened.page
         page.add_style_tag(content=STAND_IN_FAULTS)
         page.evaluate("() => document.querySelectorAll('mjx-container').forEach("
                       "(el) => el.removeAttribute('tabindex'))")
-        page.evaluate(PLANT_LINK)
+        page.evaluate(PLANT_KEYBOARD_STOPS)
         before = page.evaluate(SWAPPABLE)
         assert before[1] == before[0] and before[2:4] == [1, 1] and before[4] > 2, before
         page.evaluate(bb.axe_script().source)
@@ -779,10 +779,8 @@ def test_equations_table_reads_on_a_phone(browser: Browser | None, base_url: str
 # --- code colours --------------------------------------------------------------------------------
 
 # The colour of the text of each code block whose names and punctuation are written as plain
-# text (_ext/plain_tokens.py), and of its operators (which keep their spans), in the scheme set.
-CODE_COLOURS = """(mode) => {
-    document.documentElement.dataset.theme = mode;
-    document.documentElement.dataset.mode = mode;
+# text (_ext/plain_tokens.py), and of its operators (which keep their spans).
+CODE_COLOURS = """() => {
     return Array.from(document.querySelectorAll("div.highlight.plain-tokens > pre"), (pre) => ({
         text: getComputedStyle(pre).color,
         operator: (pre.querySelector("span.o") && getComputedStyle(pre.querySelector("span.o")).color) || null,
@@ -803,7 +801,8 @@ def test_code_draws_names_in_the_colour_their_spans_had(browser: Browser | None,
     schemes = {"light": get_style_by_name("a11y-high-contrast-light"), "dark": get_style_by_name("a11y-high-contrast-dark")}
     with _SyncOpen(browser, base_url and bb.page_url(base_url, NAV_PAGE), viewport=bb.DESKTOP) as opened:
         for mode, style in schemes.items():
-            blocks = opened.page.evaluate(CODE_COLOURS, mode)
+            opened.page.evaluate(SET_MODE, mode)
+            blocks = opened.page.evaluate(CODE_COLOURS)
             assert len(blocks) > 5, f"{NAV_PAGE}: {len(blocks)} code blocks with plain-text names"
             assert {b["text"] for b in blocks} == {_rgb(style.style_for_token(Name)["color"])}, (mode, blocks[:3])
             operators = {b["operator"] for b in blocks} - {None}
