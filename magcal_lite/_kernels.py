@@ -94,6 +94,18 @@ def _source(*args: Any, **options: Any) -> Any:
     return StepSource(*args, **options)
 
 
+def _frozen(a: NDArray[Any]) -> NDArray[Any]:
+    """A C-contiguous read-only view of ``a`` (a copy only where ``a`` is not contiguous).
+
+    numba compiles a driver again for each combination of its arrays' write flags, so the
+    inputs the drivers only read are always handed over read-only: one compilation per model,
+    whatever the caller's arrays are.
+    """
+    view = np.ascontiguousarray(a).view()
+    view.flags.writeable = False
+    return view
+
+
 def _is_diagonal(A: NDArray[np.float64]) -> bool:
     return not np.any(A - np.diag(np.diag(A)))
 
@@ -186,8 +198,10 @@ def run_ekf(kf: Any, z: NDArray[np.float64], truth: NDArray[np.float64] | None, 
     model, params, measured, fields, form = spec
     N, n = kf.x.shape
     m = kf.R.shape[0]
+    # The NEES step is always written out and run only when ``truth`` is given (the driver's
+    # ``with_truth``): one compilation serves the runs with and without a truth.
     source = _source(model, n, m, tuple(measured), q_diagonal=_is_diagonal(kf.Q), r_diagonal=_is_diagonal(kf.R),
-                     dcm_form=tuple(form), nees=truth is not None, stride=module.STRIDE)
+                     dcm_form=tuple(form), nees=True, stride=module.STRIDE)
     values = _attitude_values(params)
     _matrix_values(values, "q", kf.Q)
     _matrix_values(values, "r", kf.R)
@@ -202,9 +216,8 @@ def run_ekf(kf: Any, z: NDArray[np.float64], truth: NDArray[np.float64] | None, 
                y_end=np.empty((N, m)), S_end=np.empty((N, m, m)), nis_end=np.empty(N))
     flat = [a.reshape(-1) if name in ("xs", "pd", "ys", "nis", "updated") else a for name, a in out.items()]
     bad = module.run_ekf(module.Kernel(source), slot, source.layout.size, model == "bias", n_steps,
-                         np.ascontiguousarray(kf.x), np.ascontiguousarray(kf.P), np.ascontiguousarray(z).reshape(-1),
-                         fields, prm, np.ascontiguousarray(truth if truth is not None else np.zeros(0)).reshape(-1), roll,
-                         *flat)
+                         _frozen(kf.x), _frozen(kf.P), _frozen(z.reshape(-1)), _frozen(fields), _frozen(prm),
+                         _frozen((truth if truth is not None else np.zeros(0)).reshape(-1)), roll, *flat)
     if bad:
         return None
     kf.x, kf.P, kf.y, kf.S, kf.nis = out["x_end"], out["P_end"], out["y_end"], out["S_end"], out["nis_end"]
@@ -240,15 +253,16 @@ def run_linear(model: Any, x: NDArray[np.float64], P: NDArray[np.float64], z: ND
     module = _driver(backend, shared or max(n, m) <= 9, "linear model (more than 9 states or measurements)")
     if module is None:
         return None
-    bu = np.ascontiguousarray(Bu) if Bu is not None else np.zeros((0, 0, 0))
-    z = np.ascontiguousarray(z)
+    bu = _frozen(Bu if Bu is not None else np.zeros((0, 0, 0)))
+    z = _frozen(z)
     if shared:
         xs, xps = np.empty((steps, trials, n)), np.empty((steps, trials, n))
         ys, nis = np.full((steps, trials, m), np.nan), np.full((steps, trials), np.nan)
         Ps, Pps, Ss = np.empty((steps, n, n)), np.empty((steps, n, n)), np.empty((steps, m, m))
         from magcal_lite import _kernels_linear
 
-        _kernels_linear.run_linear_shared(F, H, Q, R, x, P, z, bu, skip[0], xs, xps, ys, nis, Ps, Pps, Ss)
+        _kernels_linear.run_linear_shared(*map(_frozen, (F, H, Q, R, x, P, z, bu, skip[0])),
+                                          xs, xps, ys, nis, Ps, Pps, Ss)
         xs, xps, ys, nis = (np.swapaxes(a, 0, 1) for a in (xs, xps, ys, nis))
         Ps, Pps, Ss = (np.broadcast_to(a, (trials,) + a.shape) for a in (Ps, Pps, Ss))
         return FilterRun(x=xs, P=Ps, x_prior=xps, P_prior=Pps, y=ys, S=Ss, nis=nis,
@@ -263,8 +277,8 @@ def run_linear(model: Any, x: NDArray[np.float64], P: NDArray[np.float64], z: ND
     out = dict(x=np.empty((trials, steps, n)), P=np.empty((trials, steps, n, n)), x_prior=np.empty((trials, steps, n)),
                P_prior=np.empty((trials, steps, n, n)), y=np.empty((trials, steps, m)), S=np.empty((trials, steps, m, m)),
                nis=np.empty((trials, steps)))
-    module.run_linear(module.Kernel(source), slot, source.layout.size, x, np.ascontiguousarray(np.broadcast_to(P, (trials, n, n))),
-                      z.reshape(-1), bu, prm, out["x"], out["P"], out["x_prior"], out["P_prior"], out["y"], out["S"], out["nis"])
+    module.run_linear(module.Kernel(source), slot, source.layout.size, _frozen(x), _frozen(np.broadcast_to(P, (trials, n, n))),
+                      _frozen(z.reshape(-1)), bu, _frozen(prm), out["x"], out["P"], out["x_prior"], out["P_prior"], out["y"], out["S"], out["nis"])
     return FilterRun(updated=~skip, **out)
 
 

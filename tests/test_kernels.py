@@ -315,6 +315,33 @@ def test_a_fresh_process_loads_the_compiled_kernel_from_the_cache(trials):
     assert (hits, misses) == (1, 0) and out.stderr == ""
 
 
+def test_one_compilation_serves_runs_with_and_without_truth_and_read_only_inputs(trials):
+    """A fresh clone's book build compiles every model once: giving a truth (NEES) or passing
+    read-only arrays must not make numba compile the driver again."""
+    from magcal_lite import _kernels_numba as kn
+    from magcal_lite import _kernels_linear as kl
+
+    def frozen(a):
+        a = np.array(a)
+        a.flags.writeable = False
+        return a
+
+    z, truth = trials.measurements[:4, 1:6], trials.states[:4, :6]
+    ekf.run_filter(ekf.thesis_filter(n_trials=4), z)
+    before = len(kn.run_ekf.signatures)
+    ekf.run_filter(ekf.thesis_filter(n_trials=4), z, truth)
+    ekf.run_filter(ekf.thesis_filter(n_trials=4), frozen(z), frozen(truth))
+    assert len(kn.run_ekf.signatures) == before
+
+    F, H, Q, R = np.eye(2), np.eye(2), np.eye(2), np.eye(2)
+    u, B = np.ones((3, 5, 1)), np.ones((2, 1))
+    kalman.run_filter_batch(F, H, Q, R, np.zeros((3, 2)), np.eye(2), np.zeros((3, 5, 2)), us=u, B=B)
+    before = len(kl.run_linear_shared.signatures)
+    kalman.run_filter_batch(*map(frozen, (F, H, Q, R)), frozen(np.zeros((3, 2))), frozen(np.eye(2)),
+                            frozen(np.zeros((3, 5, 2))), us=frozen(u), B=frozen(B))
+    assert len(kl.run_linear_shared.signatures) == before
+
+
 def test_kernel_sources_are_regenerated_from_their_keys():
     from magcal_lite._kernel_source import StepSource
 
