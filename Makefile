@@ -31,13 +31,13 @@ venv:
 prerequisites:
 	@bash tools/prerequisites.sh
 
-# A clean _build every time, so that every page is executed. The pages run first, one kernel per
-# core, each kernel reset between its pages (tools/execute_pages.py), into the jupyter-cache the
-# build then reads its outputs from.
+# A clean _build every time, so that every page is executed. The pages run one kernel per core,
+# each kernel reset between its pages (tools/execute_pages.py), into the jupyter-cache the build
+# reads their outputs from; the build runs beside them and reads each page once it is stored
+# (_ext/await_pages.py).
 book: venv
 	rm -rf _build
-	$(PY) tools/execute_pages.py
-	$(BIN)/jupyter-book build . --builder html $(JB_STRICT)
+	$(PY) tools/execute_pages.py -- $(BIN)/jupyter-book build . --builder html $(JB_STRICT)
 	@echo
 	@echo "The book is at $(CURDIR)/_build/html/index.html"
 	@echo "Open it with:  python3 -m webbrowser file://$(CURDIR)/_build/html/index.html"

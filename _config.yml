@@ -22,8 +22,9 @@ exclude_patterns:
   - "**/.ipynb_checkpoints"
 
 execute:
-  # `make book` runs the pages first, in parallel (tools/execute_pages.py), into the build's
-  # jupyter-cache; the build reads their outputs from there (and runs any page it does not find).
+  # `make book` runs the pages in parallel (tools/execute_pages.py) into the build's jupyter-cache,
+  # beside the build, which reads each page's outputs from there once it is stored
+  # (_ext/await_pages.py; it runs any page it does not find).
   execute_notebooks: cache
   timeout: 300
   stderr_output: warn
@@ -59,6 +60,7 @@ sphinx:
     figure_links: _ext/
     break_identifiers: _ext/
     plain_tokens: _ext/
+    await_pages: _ext/
   extra_extensions:
     - sphinx_exercise
     - sphinx_proof

@@ -3,8 +3,13 @@ so that a page sees nothing of the page before and prints what a fresh kernel pr
 
 from __future__ import annotations
 
+import os
 import pathlib
+import subprocess
 import sys
+import tempfile
+import threading
+import time
 
 import nbformat
 import pytest
@@ -78,3 +83,71 @@ def test_a_failing_page_is_reported_and_the_kernel_goes_on(tmp_path):
         km.shutdown_kernel(now=True)
     assert failed[1] is None and "on purpose" in failed[2]
     assert after[2] is None and outputs(after[1])[0][0]["text"] == "2\n"
+
+
+# A build beside the pages (execute_pages.py -- COMMAND): it reads the pages in the order given,
+# each once its marker is there, and finds it in the cache then; the script's status is the build's.
+FAKE_BUILD = """
+import os, pathlib, signal, sys
+signal.alarm(60)  # a marker that never comes fails the test instead of hanging it
+sys.path[:0] = [{ext!r}, {tools!r}]
+import await_pages, execute_pages
+from jupyter_cache import get_cache
+folder = pathlib.Path(os.environ[await_pages.ENV])
+pid = int((folder / "pid").read_text())
+cache = get_cache({cache!r})
+for name in (folder / "order").read_text().split():
+    await_pages.wait_for(folder, name, pid)
+    cache.match_cache_notebook(execute_pages.read_page(pathlib.Path(name + ".md")))  # KeyError if absent
+    print("read", pathlib.Path(name).name, flush=True)
+"""
+
+
+def run_with_fake_build(tmp_path, *pages):
+    cache = tmp_path / "cache"
+    script = FAKE_BUILD.format(ext=str(ROOT / "_ext"), tools=str(ROOT / "tools"), cache=str(cache))
+    return execute_pages.main(["--jobs", "2", "--cache", str(cache), *map(str, pages), "--",
+                               sys.executable, "-c", script])
+
+
+def test_the_build_beside_the_pages_reads_each_once_it_is_stored(tmp_path, capfd):
+    small = page(tmp_path, "small", "print(1)")
+    large = page(tmp_path, "large", "import time\ntime.sleep(1.5)\n# " + "x" * 400, "print(2)")
+    assert run_with_fake_build(tmp_path, small, large) == 0
+    out = capfd.readouterr().out
+    assert out.index("read large") > out.index("large.md in")        # after the page was stored
+    assert out.index("read small") > out.index("read large")         # in the kernels' order
+    assert not any(f.name.startswith("magcal-await-pages-") for f in pathlib.Path(tempfile.gettempdir()).iterdir()
+                   if f.is_dir() and (f / "pid").is_file() and (f / "pid").read_text() == str(os.getpid()))
+
+
+def test_a_page_that_fails_is_marked_done_and_the_build_s_status_is_returned(tmp_path, capfd):
+    bad = page(tmp_path, "bad", "raise RuntimeError('on purpose')")
+    assert run_with_fake_build(tmp_path, bad) == 1                    # the fake build's KeyError
+    captured = capfd.readouterr()
+    assert "bad.md failed" in captured.err and "KeyError" in captured.err
+
+
+def test_the_build_reads_the_other_pages_first_then_the_executed_ones_in_their_order():
+    sys.path.insert(0, str(ROOT / "_ext"))
+    import await_pages
+
+    names = ["intro", "book/b", "api", "book/a", "references"]
+    await_pages.reorder(names, ["book/a", "book/b"])
+    assert names == ["intro", "api", "references", "book/a", "book/b"]
+
+
+def test_waiting_ends_with_the_marker_or_with_the_executing_process(tmp_path):
+    sys.path.insert(0, str(ROOT / "_ext"))
+    import await_pages
+
+    ended = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                           text=True, check=True)
+    start = time.perf_counter()
+    await_pages.wait_for(tmp_path, "book/kalman", int(ended.stdout))   # that process is gone
+    assert time.perf_counter() - start < 1
+    timer = threading.Timer(0.3, await_pages.marker(tmp_path, "book/kalman").touch)
+    timer.start()
+    await_pages.wait_for(tmp_path, "book/kalman", os.getpid())
+    assert await_pages.marker(tmp_path, "book/kalman").exists()
+    timer.join()

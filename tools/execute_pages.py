@@ -18,10 +18,16 @@ kernel for every page instead, as nbval does (the outputs are the same: ``--comp
 outputs of nbval's run, and ``--executed DIR`` stores those in the cache instead of executing the
 pages a second time (a page is taken from there only if its code cells are the page's, in order).
 
+Given ``-- BUILD COMMAND`` at the end, the script starts that command (``make book``: the
+strict HTML build) beside the kernels and stores each page as soon as it is done; the build's
+extension ``_ext/await_pages.py`` reads the pages that are not notebooks first and then each
+executed page once it is stored, so that the build's start-up and its reading of the pages run
+while the kernels execute the rest. The script's exit status is then the build's.
+
 Usage: ``python tools/execute_pages.py [--jobs N] [--cache PATH] [--executed DIR] [--fresh-kernels]
-[PAGE.md ...]``
+[PAGE.md ...] [-- BUILD COMMAND]``
 (default: every page of ``_toc.yml`` that is a notebook, ``os.cpu_count()`` kernels,
-``_build/.jupyter_cache``).
+``_build/.jupyter_cache``, no build).
 """
 
 from __future__ import annotations
@@ -31,9 +37,13 @@ import concurrent.futures
 import os
 import pathlib
 import queue
+import shutil
+import subprocess
 import sys
+import tempfile
 import threading
 import time
+from typing import NamedTuple
 
 import nbformat
 import yaml
@@ -46,6 +56,8 @@ from myst_nb.core.read import is_myst_markdown_notebook, read_myst_markdown_note
 from myst_parser.config.main import MdParserConfig
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "_ext"))
+import await_pages  # noqa: E402  (the build's side of --: _ext/await_pages.py)
 
 
 def _config() -> dict:
@@ -182,7 +194,38 @@ def _store(cache, path: str, nb: nbformat.NotebookNode, seconds: float | None) -
                                 check_validity=False, overwrite=True)
 
 
+class Build(NamedTuple):
+    """The build started beside the pages (:func:`start_build`) and the folder it reads markers from."""
+
+    process: subprocess.Popen
+    folder: pathlib.Path
+
+
+def docname(page: pathlib.Path) -> str:
+    """Sphinx's name of a page: its path from the book's root, without ``.md`` (its absolute
+    path for a page outside the book)."""
+    page = page.resolve().with_suffix("")
+    return (page.relative_to(ROOT) if page.is_relative_to(ROOT) else page).as_posix()
+
+
+def start_build(command: list[str], pages: list[pathlib.Path]) -> Build:
+    """Start ``command``, the book's build, which reads each of ``pages`` once it is done here.
+
+    The build's extension ``_ext/await_pages.py`` reads the pages' order and this process's id
+    from the folder handed over in its environment, and a page's marker (written by ``main``
+    once the page is stored or has failed) from there.
+    """
+    folder = pathlib.Path(tempfile.mkdtemp(prefix="magcal-await-pages-"))
+    (folder / "order").write_text("".join(docname(p) + "\n" for p in pages), encoding="utf-8")
+    (folder / "pid").write_text(str(os.getpid()), encoding="utf-8")
+    env = dict(os.environ, **{await_pages.ENV: str(folder)})
+    return Build(subprocess.Popen(command, env=env, cwd=ROOT), folder)
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    build_command = argv[argv.index("--") + 1:] if "--" in argv else []
+    argv = argv[:argv.index("--")] if "--" in argv else argv
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("pages", nargs="*", type=pathlib.Path, help="pages to execute (default: the table of contents)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="kernels at once (default: the cores)")
@@ -203,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     # The longest pages first, so that the last kernel to finish is not the one that started last.
     pages.sort(key=lambda p: p.stat().st_size, reverse=True)
     cache = get_cache(str(args.cache))
+    cache.list_cache_records()  # creates the cache's database before a build beside us reads it
     start = time.perf_counter()
     failed = []
     reused = 0
@@ -219,33 +263,51 @@ def main(argv: list[str] | None = None) -> int:
         pages_to_run = remaining
     else:
         pages_to_run = pages
-    lock = threading.Lock()
-    done: list[tuple[str, str, float]] = []  # stored by this thread once the kernels are done
+    # Each page is stored as soon as it is done, by this thread (the cache is not shared between
+    # threads); with --build, its marker then tells the build beside us to read it.
+    results: queue.Queue[tuple[str, str | None, str | None, float]] = queue.Queue()
+    build = start_build(build_command, pages_to_run) if build_command else None
 
-    def report(path: str, text: str | None, error: str | None, seconds: float) -> None:
-        name = pathlib.Path(path).relative_to(ROOT)
-        with lock:
-            if text is None:
-                failed.append(name)
-                print(f"execute_pages: {name} failed after {seconds:.1f} s (the build runs it again"
-                      f" and reports the error):\n{error}", file=sys.stderr)
-                return
-            done.append((path, text, seconds))
+    def handle(path: str, text: str | None, error: str | None, seconds: float) -> None:
+        name = docname(pathlib.Path(path)) + ".md"
+        if text is None:
+            failed.append(name)
+            print(f"execute_pages: {name} failed after {seconds:.1f} s (the build runs it again"
+                  f" and reports the error):\n{error}", file=sys.stderr)
+        else:
+            _store(cache, path, nbformat.reads(text, as_version=4), seconds)
             print(f"execute_pages: {name} in {seconds:.1f} s", flush=True)
+        if build is not None:
+            await_pages.marker(build.folder, docname(pathlib.Path(path))).touch()
 
-    if args.fresh_kernels:
-        with concurrent.futures.ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            jobs = [pool.submit(execute_page, str(p), timeout) for p in pages_to_run]
-            for job in concurrent.futures.as_completed(jobs):
-                report(*job.result())
-    elif pages_to_run:
-        run_reusing_kernels(pages_to_run, args.jobs, timeout, report)
-    for path, text, seconds in done:
-        _store(cache, path, nbformat.reads(text, as_version=4), seconds)
+    try:
+        if args.fresh_kernels:
+            with concurrent.futures.ProcessPoolExecutor(max_workers=args.jobs) as pool:
+                jobs = [pool.submit(execute_page, str(p), timeout) for p in pages_to_run]
+                for job in concurrent.futures.as_completed(jobs):
+                    handle(*job.result())
+        elif pages_to_run:
+            runner = threading.Thread(target=run_reusing_kernels,
+                                      args=(pages_to_run, args.jobs, timeout, lambda *r: results.put(r)))
+            runner.start()
+            while runner.is_alive() or not results.empty():
+                try:
+                    handle(*results.get(timeout=0.1))
+                except queue.Empty:
+                    pass
+            runner.join()
+    except BaseException:
+        if build is not None:
+            build.process.kill()
+        raise
     print(f"execute_pages: {len(pages_to_run) - len(failed)} of {len(pages_to_run)} pages executed in"
           f" {time.perf_counter() - start:.1f} s with {args.jobs} kernels"
           f"{' (a new one per page)' if args.fresh_kernels else ''}")
-    return 0
+    if build is None:
+        return 0
+    code = build.process.wait()
+    shutil.rmtree(build.folder, ignore_errors=True)
+    return code
 
 
 if __name__ == "__main__":
