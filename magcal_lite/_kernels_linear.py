@@ -56,6 +56,20 @@ def _symmetric(A):
 
 
 @njit(**_OPTIONS)
+def _product(A, B, out, transpose_b, plus):
+    """out = A B (or A B^T with ``transpose_b``), plus ``plus`` when it is not empty: the small
+    products written as loops, which numba compiles in a fraction of the time of ``@``."""
+    rows, inner = A.shape
+    cols = out.shape[1]
+    for i in range(rows):
+        for j in range(cols):
+            v = plus[i, j] if plus.shape[0] > 0 else 0.0
+            for k in range(inner):
+                v += A[i, k] * (B[j, k] if transpose_b else B[k, j])
+            out[i, j] = v
+
+
+@njit(**_OPTIONS)
 def run_linear_shared(F, H, Q, R, x0, P0, z, bu, skip, xs, xps, ys, nis, Ps, Pps, Ss):
     """Run a linear filter whose trials share P0 and their gaps: P, S and K once per step, the
     states of all trials in loops over the trials (``kalman.run_filter_batch``'s shared case).
@@ -67,14 +81,18 @@ def run_linear_shared(F, H, Q, R, x0, P0, z, bu, skip, xs, xps, ys, nis, Ps, Pps
     xm, y, v = np.empty((n, trials)), np.empty((m, trials)), np.empty((m, trials))
     P = P0.copy()
     L, d, K, Sinv, col = np.zeros((m, m)), np.zeros(m), np.zeros((n, m)), np.zeros((m, m)), np.zeros(m)
+    FP, Pm, HP, S = np.empty((n, n)), np.empty((n, n)), np.empty((m, n)), np.empty((m, m))
+    A, AP, KR, KRK = np.empty((n, n)), np.empty((n, n)), np.empty((n, m)), np.empty((n, n))
+    none = np.empty((0, 0))
     for k in range(steps):
-        Pm = F @ P @ F.T + Q
+        _product(F, P, FP, False, none)
+        _product(FP, F, Pm, True, Q)                     # F P F^T + Q
         _symmetric(Pm)
-        HP = H @ Pm
-        S = HP @ H.T + R
+        _product(H, Pm, HP, False, none)
+        _product(HP, H, S, True, R)                      # H P- H^T + R
         Pps[k], Ss[k] = Pm, S
         if skip[k]:
-            P = Pm
+            P[:, :] = Pm
         else:
             _ldl(S, L, d)
             for j in range(n):                           # K^T = S^-1 H P-, column by column
@@ -86,8 +104,14 @@ def run_linear_shared(F, H, Q, R, x0, P0, z, bu, skip, xs, xps, ys, nis, Ps, Pps
                 col[j] = 1.0
                 _ldl_solve(L, d, col)
                 Sinv[:, j] = col
-            A = np.eye(n) - K @ H
-            P = A @ Pm @ A.T + K @ R @ K.T
+            _product(K, H, A, False, none)
+            for i in range(n):
+                for j in range(n):
+                    A[i, j] = (1.0 if i == j else 0.0) - A[i, j]     # I - K H
+            _product(K, R, KR, False, none)
+            _product(KR, K, KRK, True, none)
+            _product(A, Pm, AP, False, none)
+            _product(AP, A, P, True, KRK)                 # (I - K H) P- (I - K H)^T + K R K^T
             _symmetric(P)
         Ps[k] = P
         for i in range(n):
