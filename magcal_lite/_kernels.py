@@ -24,9 +24,18 @@ the reference.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import hashlib
+import os
 import sys
+import tempfile
 from typing import Any
+
+try:
+    import fcntl
+except ImportError:  # not on Windows: there each process compiles what it needs itself
+    fcntl = None
 
 import numpy as np
 from numpy.typing import NDArray
@@ -92,6 +101,33 @@ def _source(*args: Any, **options: Any) -> Any:
     from magcal_lite._kernel_source import StepSource
 
     return StepSource(*args, **options)
+
+
+@contextlib.contextmanager
+def _compile_lock(dispatcher: Any, args: tuple) -> Any:
+    """Hold, across processes, the lock of ``dispatcher``'s compilation for the types of ``args``.
+
+    Two processes that start at once (the book's page kernels, nbval's two halves) would both
+    compile a model neither finds in the cache; with the lock the second waits for the first and
+    then loads its compilation from the cache.
+    """
+    types = ",".join(str(dispatcher.typeof_pyval(a)) for a in args)
+    key = hashlib.sha1(f"{dispatcher.py_func.__code__.co_filename}:{dispatcher.__name__}:{types}".encode()).hexdigest()
+    with open(os.path.join(tempfile.gettempdir(), f"magcal-lite-compile-{key[:20]}.lock"), "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _call(dispatcher: Any, *args: Any) -> Any:
+    """``dispatcher(*args)``: a compiled driver, compiled (or loaded from the cache) under
+    :func:`_compile_lock` when this process has not yet compiled it for these types."""
+    if fcntl is None or len(dispatcher.overloads) and tuple(map(dispatcher.typeof_pyval, args)) in dispatcher.overloads:
+        return dispatcher(*args)
+    with _compile_lock(dispatcher, args):
+        return dispatcher(*args)
 
 
 def _frozen(a: NDArray[Any]) -> NDArray[Any]:
@@ -215,7 +251,7 @@ def run_ekf(kf: Any, z: NDArray[np.float64], truth: NDArray[np.float64] | None, 
                cross=np.zeros(N, dtype=np.int64), x_end=np.empty((N, n)), P_end=np.empty((N, n, n)),
                y_end=np.empty((N, m)), S_end=np.empty((N, m, m)), nis_end=np.empty(N))
     flat = [a.reshape(-1) if name in ("xs", "pd", "ys", "nis", "updated") else a for name, a in out.items()]
-    bad = module.run_ekf(module.Kernel(source), slot, source.layout.size, model == "bias", n_steps,
+    bad = _call(module.run_ekf, module.Kernel(source), slot, source.layout.size, model == "bias", n_steps,
                          _frozen(kf.x), _frozen(kf.P), _frozen(z.reshape(-1)), _frozen(fields), _frozen(prm),
                          _frozen((truth if truth is not None else np.zeros(0)).reshape(-1)), roll, *flat)
     if bad:
@@ -261,7 +297,7 @@ def run_linear(model: Any, x: NDArray[np.float64], P: NDArray[np.float64], z: ND
         Ps, Pps, Ss = np.empty((steps, n, n)), np.empty((steps, n, n)), np.empty((steps, m, m))
         from magcal_lite import _kernels_linear
 
-        _kernels_linear.run_linear_shared(*map(_frozen, (F, H, Q, R, x, P, z, bu, skip[0])),
+        _call(_kernels_linear.run_linear_shared, *map(_frozen, (F, H, Q, R, x, P, z, bu, skip[0])),
                                           xs, xps, ys, nis, Ps, Pps, Ss)
         xs, xps, ys, nis = (np.swapaxes(a, 0, 1) for a in (xs, xps, ys, nis))
         Ps, Pps, Ss = (np.broadcast_to(a, (trials,) + a.shape) for a in (Ps, Pps, Ss))
@@ -277,7 +313,7 @@ def run_linear(model: Any, x: NDArray[np.float64], P: NDArray[np.float64], z: ND
     out = dict(x=np.empty((trials, steps, n)), P=np.empty((trials, steps, n, n)), x_prior=np.empty((trials, steps, n)),
                P_prior=np.empty((trials, steps, n, n)), y=np.empty((trials, steps, m)), S=np.empty((trials, steps, m, m)),
                nis=np.empty((trials, steps)))
-    module.run_linear(module.Kernel(source), slot, source.layout.size, _frozen(x), _frozen(np.broadcast_to(P, (trials, n, n))),
+    _call(module.run_linear, module.Kernel(source), slot, source.layout.size, _frozen(x), _frozen(np.broadcast_to(P, (trials, n, n))),
                       _frozen(z.reshape(-1)), bu, _frozen(prm), out["x"], out["P"], out["x_prior"], out["P_prior"], out["y"], out["S"], out["nis"])
     return FilterRun(updated=~skip, **out)
 
@@ -299,8 +335,8 @@ def body_field(angles: NDArray[np.float64], M: NDArray[np.float64], form: str,
     M = np.ascontiguousarray(M, dtype=float)
     if measured is None:
         out = np.empty((N, K, 3))
-        module.body_field(angles, M, seq, out)
+        _call(module.body_field, angles, M, seq, out)
     else:
         out = np.empty((N, 3))
-        module.mean_residual(angles, M, seq, measured, out)
+        _call(module.mean_residual, angles, M, seq, measured, out)
     return out

@@ -5,6 +5,7 @@
 has NaN. Runs are the thesis's 600 steps; EKF1 over 1000 trials.
 """
 
+import os
 import subprocess
 import sys
 
@@ -340,6 +341,33 @@ def test_one_compilation_serves_runs_with_and_without_truth_and_read_only_inputs
     kalman.run_filter_batch(*map(frozen, (F, H, Q, R)), frozen(np.zeros((3, 2))), frozen(np.eye(2)),
                             frozen(np.zeros((3, 5, 2))), us=frozen(u), B=frozen(B))
     assert len(kl.run_linear_shared.signatures) == before
+
+
+TWO_AT_ONCE = """
+import pathlib, sys, time
+import numpy as np
+from magcal_lite import _kernels, _kernels_field as kf
+print("ready", flush=True)
+while not pathlib.Path(sys.argv[1]).exists():
+    time.sleep(0.01)
+_kernels.body_field(np.zeros((2, 3, 3)), np.ones((3, 3)), "321")
+print(sum(kf.body_field.stats.cache_hits.values()), sum(kf.body_field.stats.cache_misses.values()))
+"""
+
+
+def test_two_processes_that_need_the_same_new_compilation_compile_it_once(tmp_path):
+    """Both start the same kernel at the same moment, with an empty cache: one compiles it, the
+    other waits for it and loads it from the cache (without the lock both would compile)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    go = tmp_path / "go"
+    runs = [subprocess.Popen([sys.executable, "-c", TWO_AT_ONCE, str(go)], env=env, stdout=subprocess.PIPE,
+                             text=True) for _ in range(2)]
+    for run in runs:
+        assert run.stdout.readline() == "ready\n"
+    go.touch()
+    hits_misses = sorted(tuple(map(int, run.communicate(timeout=120)[0].split())) for run in runs)
+    assert [run.returncode for run in runs] == [0, 0]
+    assert hits_misses == [(0, 1), (1, 0)]
 
 
 def test_kernel_sources_are_regenerated_from_their_keys():
