@@ -113,7 +113,13 @@ def _compile_lock(dispatcher: Any, args: tuple) -> Any:
     """
     types = ",".join(str(dispatcher.typeof_pyval(a)) for a in args)
     key = hashlib.sha1(f"{dispatcher.py_func.__code__.co_filename}:{dispatcher.__name__}:{types}".encode()).hexdigest()
-    with open(os.path.join(tempfile.gettempdir(), f"magcal-lite-compile-{key[:20]}.lock"), "w") as handle:
+    path = os.path.join(tempfile.gettempdir(), f"magcal-lite-compile-{os.getuid()}-{key[:20]}.lock")
+    try:
+        handle = open(path, "a")
+    except OSError:  # no lock where the temporary folder refuses it: each process compiles
+        yield
+        return
+    with handle:
         fcntl.flock(handle, fcntl.LOCK_EX)
         try:
             yield
