@@ -151,3 +151,23 @@ def test_waiting_ends_with_the_marker_or_with_the_executing_process(tmp_path):
     await_pages.wait_for(tmp_path, "book/kalman", os.getpid())
     assert await_pages.marker(tmp_path, "book/kalman").exists()
     timer.join()
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")  # the lane's error
+def test_a_page_left_without_a_result_is_failed_and_the_build_does_not_wait_for_it(tmp_path, capfd,
+                                                                                   monkeypatch):
+    """A kernel's lane that ends on an error it does not catch leaves its page without a result:
+    the build must still get its marker (and then executes it), not wait for it forever."""
+    ok, lost = page(tmp_path, "ok", "print(1)"), page(tmp_path, "lost", "print(2)")
+    execute_in = execute_pages.execute_in
+
+    def unreachable(km, path, timeout):
+        if path == str(lost):
+            raise OSError("the kernel cannot be reached")
+        return execute_in(km, path, timeout)
+
+    monkeypatch.setattr(execute_pages, "execute_in", unreachable)
+    assert run_with_fake_build(tmp_path, ok, lost) == 1               # the fake build's KeyError
+    captured = capfd.readouterr()
+    assert "lost.md failed" in captured.err and "1 of 2 pages executed" in captured.out
+    assert "read ok" in captured.out and "KeyError" in captured.err

@@ -268,7 +268,10 @@ def main(argv: list[str] | None = None) -> int:
     results: queue.Queue[tuple[str, str | None, str | None, float]] = queue.Queue()
     build = start_build(build_command, pages_to_run) if build_command else None
 
+    reported: set[str] = set()
+
     def handle(path: str, text: str | None, error: str | None, seconds: float) -> None:
+        reported.add(path)
         name = docname(pathlib.Path(path)) + ".md"
         if text is None:
             failed.append(name)
@@ -300,6 +303,11 @@ def main(argv: list[str] | None = None) -> int:
         if build is not None:
             build.process.kill()
         raise
+    # A page left without a result (its kernel's lane ended on an error, printed above) is failed
+    # too: the build must not wait for its marker, and then executes it and reports its error.
+    for page in pages_to_run:
+        if str(page) not in reported:
+            handle(str(page), None, "no result: the kernel executing it ended on an error", 0.0)
     print(f"execute_pages: {len(pages_to_run) - len(failed)} of {len(pages_to_run)} pages executed in"
           f" {time.perf_counter() - start:.1f} s with {args.jobs} kernels"
           f"{' (a new one per page)' if args.fresh_kernels else ''}")
