@@ -114,13 +114,18 @@ def _compile_lock(dispatcher: Any, args: tuple) -> Any:
     types = ",".join(str(dispatcher.typeof_pyval(a)) for a in args)
     key = hashlib.sha1(f"{dispatcher.py_func.__code__.co_filename}:{dispatcher.__name__}:{types}".encode()).hexdigest()
     path = os.path.join(tempfile.gettempdir(), f"magcal-lite-compile-{os.getuid()}-{key[:20]}.lock")
+    handle = None
     try:
         handle = open(path, "a")
-    except OSError:  # no lock where the temporary folder refuses it: each process compiles
+        fcntl.flock(handle, fcntl.LOCK_EX)
+    except OSError:  # no lock where the temporary folder refuses the file (or has no locks):
+        if handle is not None:  # each process compiles
+            handle.close()
+        handle = None
+    if handle is None:  # outside the handler, so that the call's own error is not chained to it
         yield
         return
     with handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
         try:
             yield
         finally:
