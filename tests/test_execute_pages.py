@@ -171,3 +171,17 @@ def test_a_page_left_without_a_result_is_failed_and_the_build_does_not_wait_for_
     captured = capfd.readouterr()
     assert "lost.md failed" in captured.err and "1 of 2 pages executed" in captured.out
     assert "read ok" in captured.out and "KeyError" in captured.err
+
+
+def test_the_kernels_take_no_more_pages_once_stopped(tmp_path):
+    """Ctrl-C sets ``stop``: the kernels finish the page they run and take no other (the
+    script used to go on executing every page after it)."""
+    pages = [page(tmp_path, f"p{k}", "print(1)") for k in range(3)]
+    stop, reported = threading.Event(), []
+
+    def report(*result):
+        reported.append(result[0])
+        stop.set()
+
+    execute_pages.run_reusing_kernels(pages, 1, 60, report, stop)
+    assert reported == [str(pages[0])]

@@ -141,8 +141,10 @@ def execute_in(km: KernelManager, path: str, timeout: int) -> tuple[str, str | N
     return path, nbformat.writes(nb), None, time.perf_counter() - start
 
 
-def run_reusing_kernels(pages: list[pathlib.Path], jobs: int, timeout: int, report) -> None:
-    """Execute ``pages`` on ``jobs`` kernels, each taking the next page when it is free."""
+def run_reusing_kernels(pages: list[pathlib.Path], jobs: int, timeout: int, report,
+                        stop: threading.Event | None = None) -> None:
+    """Execute ``pages`` on ``jobs`` kernels, each taking the next page when it is free (and
+    none once ``stop`` is set: the kernels finish the pages they run and are shut down)."""
     todo: queue.Queue[pathlib.Path] = queue.Queue()
     for page in pages:
         todo.put(page)
@@ -151,7 +153,7 @@ def run_reusing_kernels(pages: list[pathlib.Path], jobs: int, timeout: int, repo
         km = KernelManager(kernel_name="python3")
         km.start_kernel(cwd=str(ROOT / "book"))
         try:
-            while True:
+            while stop is None or not stop.is_set():
                 try:
                     page = todo.get_nowait()
                 except queue.Empty:
@@ -267,6 +269,7 @@ def main(argv: list[str] | None = None) -> int:
     # threads); with --build, its marker then tells the build beside us to read it.
     results: queue.Queue[tuple[str, str | None, str | None, float]] = queue.Queue()
     build = start_build(build_command, pages_to_run) if build_command else None
+    stop = threading.Event()  # set on Ctrl-C (or an error here): the kernels take no more pages
 
     reported: set[str] = set()
 
@@ -291,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
                     handle(*job.result())
         elif pages_to_run:
             runner = threading.Thread(target=run_reusing_kernels,
-                                      args=(pages_to_run, args.jobs, timeout, lambda *r: results.put(r)))
+                                      args=(pages_to_run, args.jobs, timeout, lambda *r: results.put(r), stop))
             runner.start()
             while runner.is_alive() or not results.empty():
                 try:
@@ -300,6 +303,7 @@ def main(argv: list[str] | None = None) -> int:
                     pass
             runner.join()
     except BaseException:
+        stop.set()
         if build is not None:
             build.process.kill()
         raise
