@@ -221,7 +221,11 @@ def start_build(command: list[str], pages: list[pathlib.Path]) -> Build:
     (folder / "order").write_text("".join(docname(p) + "\n" for p in pages), encoding="utf-8")
     (folder / "pid").write_text(str(os.getpid()), encoding="utf-8")
     env = dict(os.environ, **{await_pages.ENV: str(folder)})
-    return Build(subprocess.Popen(command, env=env, cwd=ROOT), folder)
+    try:
+        return Build(subprocess.Popen(command, env=env, cwd=ROOT), folder)
+    except BaseException:  # no such command: no folder left behind
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -306,6 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         stop.set()
         if build is not None:
             build.process.kill()
+            shutil.rmtree(build.folder, ignore_errors=True)
         raise
     # A page left without a result (its kernel's lane ended on an error, printed above) is failed
     # too: the build must not wait for its marker, and then executes it and reports its error.
@@ -317,9 +322,10 @@ def main(argv: list[str] | None = None) -> int:
           f"{' (a new one per page)' if args.fresh_kernels else ''}")
     if build is None:
         return 0
-    code = build.process.wait()
-    shutil.rmtree(build.folder, ignore_errors=True)
-    return code
+    try:
+        return build.process.wait()
+    finally:
+        shutil.rmtree(build.folder, ignore_errors=True)
 
 
 if __name__ == "__main__":
