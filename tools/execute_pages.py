@@ -270,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         pages_to_run = pages
     # Each page is stored as soon as it is done, by this thread (the cache is not shared between
-    # threads); with --build, its marker then tells the build beside us to read it.
+    # threads); with a build command, its marker then tells the build beside us to read it.
     results: queue.Queue[tuple[str, str | None, str | None, float]] = queue.Queue()
     build = start_build(build_command, pages_to_run) if build_command else None
     stop = threading.Event()  # set on Ctrl-C (or an error here): the kernels take no more pages
