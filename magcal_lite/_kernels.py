@@ -34,7 +34,7 @@ from typing import Any
 
 try:
     import fcntl
-except ImportError:  # not on Windows: there each process compiles what it needs itself
+except ImportError:  # no fcntl on Windows: there each process compiles what it needs itself
     fcntl = None
 
 import numpy as np
@@ -263,8 +263,8 @@ def run_ekf(kf: Any, z: NDArray[np.float64], truth: NDArray[np.float64] | None, 
                y_end=np.empty((N, m)), S_end=np.empty((N, m, m)), nis_end=np.empty(N))
     flat = [a.reshape(-1) if name in ("xs", "pd", "ys", "nis", "updated") else a for name, a in out.items()]
     bad = _call(module.run_ekf, module.Kernel(source), slot, source.layout.size, model == "bias", n_steps,
-                         _frozen(kf.x), _frozen(kf.P), _frozen(z.reshape(-1)), _frozen(fields), _frozen(prm),
-                         _frozen((truth if truth is not None else np.zeros(0)).reshape(-1)), roll, *flat)
+                _frozen(kf.x), _frozen(kf.P), _frozen(z.reshape(-1)), _frozen(fields), _frozen(prm),
+                _frozen((truth if truth is not None else np.zeros(0)).reshape(-1)), roll, *flat)
     if bad:
         return None
     kf.x, kf.P, kf.y, kf.S, kf.nis = out["x_end"], out["P_end"], out["y_end"], out["S_end"], out["nis_end"]
@@ -309,7 +309,7 @@ def run_linear(model: Any, x: NDArray[np.float64], P: NDArray[np.float64], z: ND
         from magcal_lite import _kernels_linear
 
         _call(_kernels_linear.run_linear_shared, *map(_frozen, (F, H, Q, R, x, P, z, bu, skip[0])),
-                                          xs, xps, ys, nis, Ps, Pps, Ss)
+              xs, xps, ys, nis, Ps, Pps, Ss)
         xs, xps, ys, nis = (np.swapaxes(a, 0, 1) for a in (xs, xps, ys, nis))
         Ps, Pps, Ss = (np.broadcast_to(a, (trials,) + a.shape) for a in (Ps, Pps, Ss))
         return FilterRun(x=xs, P=Ps, x_prior=xps, P_prior=Pps, y=ys, S=Ss, nis=nis,
@@ -325,7 +325,7 @@ def run_linear(model: Any, x: NDArray[np.float64], P: NDArray[np.float64], z: ND
                P_prior=np.empty((trials, steps, n, n)), y=np.empty((trials, steps, m)), S=np.empty((trials, steps, m, m)),
                nis=np.empty((trials, steps)))
     _call(module.run_linear, module.Kernel(source), slot, source.layout.size, _frozen(x), _frozen(np.broadcast_to(P, (trials, n, n))),
-                      _frozen(z.reshape(-1)), bu, _frozen(prm), out["x"], out["P"], out["x_prior"], out["P_prior"], out["y"], out["S"], out["nis"])
+          _frozen(z.reshape(-1)), bu, _frozen(prm), out["x"], out["P"], out["x_prior"], out["P_prior"], out["y"], out["S"], out["nis"])
     return FilterRun(updated=~skip, **out)
 
 
