@@ -104,15 +104,15 @@ def _source(*args: Any, **options: Any) -> Any:
 
 
 @contextlib.contextmanager
-def _compile_lock(dispatcher: Any, args: tuple) -> Any:
-    """Hold, across processes, the lock of ``dispatcher``'s compilation for the types of ``args``.
+def _compile_lock(dispatcher: Any, types: tuple) -> Any:
+    """Hold, across processes, the lock of ``dispatcher``'s compilation for the argument ``types``.
 
     Two processes that start at once (the book's page kernels, nbval's two halves) would both
     compile a model neither finds in the cache; with the lock the second waits for the first and
     then loads its compilation from the cache.
     """
-    types = ",".join(str(dispatcher.typeof_pyval(a)) for a in args)
-    key = hashlib.sha1(f"{dispatcher.py_func.__code__.co_filename}:{dispatcher.__name__}:{types}".encode()).hexdigest()
+    names = ",".join(map(str, types))
+    key = hashlib.sha1(f"{dispatcher.py_func.__code__.co_filename}:{dispatcher.__name__}:{names}".encode()).hexdigest()
     path = os.path.join(tempfile.gettempdir(), f"magcal-lite-compile-{os.getuid()}-{key[:20]}.lock")
     handle = None
     try:
@@ -135,9 +135,12 @@ def _compile_lock(dispatcher: Any, args: tuple) -> Any:
 def _call(dispatcher: Any, *args: Any) -> Any:
     """``dispatcher(*args)``: a compiled driver, compiled (or loaded from the cache) under
     :func:`_compile_lock` when this process has not yet compiled it for these types."""
-    if fcntl is None or len(dispatcher.overloads) and tuple(map(dispatcher.typeof_pyval, args)) in dispatcher.overloads:
+    if fcntl is None:
         return dispatcher(*args)
-    with _compile_lock(dispatcher, args):
+    types = tuple(map(dispatcher.typeof_pyval, args))
+    if types in dispatcher.overloads:
+        return dispatcher(*args)
+    with _compile_lock(dispatcher, types):
         return dispatcher(*args)
 
 
@@ -308,7 +311,7 @@ def run_linear(model: Any, x: NDArray[np.float64], P: NDArray[np.float64], z: ND
         Ps, Pps, Ss = np.empty((steps, n, n)), np.empty((steps, n, n)), np.empty((steps, m, m))
         from magcal_lite import _kernels_linear
 
-        _call(_kernels_linear.run_linear_shared, *map(_frozen, (F, H, Q, R, x, P, z, bu, skip[0])),
+        _call(_kernels_linear.run_linear_shared, *map(_frozen, (F, H, Q, R, x, P)), z, bu, _frozen(skip[0]),
               xs, xps, ys, nis, Ps, Pps, Ss)
         xs, xps, ys, nis = (np.swapaxes(a, 0, 1) for a in (xs, xps, ys, nis))
         Ps, Pps, Ss = (np.broadcast_to(a, (trials,) + a.shape) for a in (Ps, Pps, Ss))
