@@ -129,18 +129,14 @@ def test_a_page_that_fails_is_marked_done_and_the_build_s_status_is_returned(tmp
 
 
 def test_the_build_reads_the_other_pages_first_then_the_executed_ones_in_their_order():
-    sys.path.insert(0, str(ROOT / "_ext"))
-    import await_pages
-
+    await_pages = execute_pages.await_pages
     names = ["intro", "book/b", "api", "book/a", "references"]
     await_pages.reorder(names, ["book/a", "book/b"])
     assert names == ["intro", "api", "references", "book/a", "book/b"]
 
 
 def test_waiting_ends_with_the_marker_or_with_the_executing_process(tmp_path):
-    sys.path.insert(0, str(ROOT / "_ext"))
-    import await_pages
-
+    await_pages = execute_pages.await_pages
     ended = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
                            text=True, check=True)
     start = time.perf_counter()

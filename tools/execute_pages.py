@@ -279,7 +279,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def handle(path: str, text: str | None, error: str | None, seconds: float) -> None:
         reported.add(path)
-        name = docname(pathlib.Path(path)) + ".md"
+        doc = docname(pathlib.Path(path))
+        name = doc + ".md"
         if text is None:
             failed.append(name)
             print(f"execute_pages: {name} failed after {seconds:.1f} s (the build runs it again"
@@ -288,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
             _store(cache, path, nbformat.reads(text, as_version=4), seconds)
             print(f"execute_pages: {name} in {seconds:.1f} s", flush=True)
         if build is not None:
-            await_pages.marker(build.folder, docname(pathlib.Path(path))).touch()
+            await_pages.marker(build.folder, doc).touch()
 
     try:
         if args.fresh_kernels:
