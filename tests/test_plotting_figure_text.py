@@ -268,22 +268,24 @@ _REDRAWN = {
 }
 
 
-def _png_and_width(fig) -> tuple[bytes, int]:
-    """The PNG the book shows of ``fig``, and its width in pixels."""
+def _width_and_text_px(fig) -> tuple[int, float]:
+    """The width in pixels of the PNG the book shows of ``fig``, and its smallest text in pixels
+    at that natural size (the size its PNG records, in pt, at the figure's dpi)."""
     png = base64.b64decode(_display.figure_png(fig))
     with PIL.Image.open(io.BytesIO(png)) as image:
-        return png, image.size[0]
+        width = image.size[0]
+    return width, float(_display.png_text(png)[_display.TEXT_PT_KEY]) * fig.dpi / 72
 
 
 @pytest.mark.parametrize("name", list(_REDRAWN))
 def test_a_redrawn_figure_fits_the_column_with_readable_text(name):
     fig = _REDRAWN[name]()
-    png, natural = _png_and_width(fig)
+    natural, text_px = _width_and_text_px(fig)
     assert fig.get_figwidth() == COLUMN_IN and fig.dpi == 100
     # The tight bounding box (what the page shows) stays within the column's 740 px at 1366 px:
     # shown at its natural size, so its smallest text is pt * 100 / 72 px on screen.
     assert natural <= COLUMN_IN * fig.dpi + 20
-    assert float(_display.png_text(png)[_display.TEXT_PT_KEY]) * fig.dpi / 72 >= layout_audit.MIN_TEXT_PX
+    assert text_px >= layout_audit.MIN_TEXT_PX
     legends = [*fig.legends, *(ax.get_legend() for ax in fig.axes if ax.get_legend())]
     renderer = fig.canvas.get_renderer()
     for legend in legends:
@@ -325,9 +327,9 @@ _SIZED = {
 @pytest.mark.parametrize("name", list(_SIZED))
 def test_a_figure_with_its_own_font_sizes_is_readable_in_the_column(name):
     fig = _SIZED[name]()
-    png, natural = _png_and_width(fig)
+    natural, text_px = _width_and_text_px(fig)
     assert natural <= COLUMN_IN * 100 + 20, f"{name}: {natural} px wide"
-    shown_px = float(_display.png_text(png)[_display.TEXT_PT_KEY]) * fig.dpi / 72 * min(1, 740 / natural)
+    shown_px = text_px * min(1, 740 / natural)
     assert shown_px >= layout_audit.MIN_TEXT_PX, f"{name}: smallest text {shown_px:.1f} px"
 
 

@@ -58,16 +58,16 @@ def test_every_toc_page_is_built():
 
 def test_built_code_writes_names_and_punctuation_as_plain_text():
     """_ext/plain_tokens.py is in the build: its code blocks have no span for a name or a ``(``."""
-    blocks = {page.name: re.findall(r'<div class="highlight(?: plain-tokens)?"><pre>(.*?)</pre>',
-                                    page.read_text(encoding="utf-8"), re.S)
-              for page in _built_pages()}
+    texts = {page.name: page.read_text(encoding="utf-8") for page in _built_pages()}
+    blocks = {name: re.findall(r'<div class="highlight(?: plain-tokens)?"><pre>(.*?)</pre>', text, re.S)
+              for name, text in texts.items()}
     assert sum(map(len, blocks.values())) > 100
     spans = {name: sum(len(re.findall(r'<span class="(?:n|nn|nx|p|pm)">', b)) for b in code)
              for name, code in blocks.items()}
     assert not any(spans.values()), {name: n for name, n in spans.items() if n}
     css = (HTML / "_static" / "plain_tokens.css").read_text(encoding="utf-8")
     assert 'data-theme="light"' in css and 'data-theme="dark"' in css
-    assert all("plain_tokens.css" in page.read_text(encoding="utf-8") for page in _built_pages())
+    assert all("plain_tokens.css" in text for text in texts.values())
 
 
 def test_built_pages_load_nothing_from_outside():
