@@ -260,19 +260,21 @@ def run_ekf(kf: Any, z: NDArray[np.float64], truth: NDArray[np.float64] | None, 
     roll = -1 if kf.roll_index is None else kf.roll_index
     # The histories are written trials innermost and returned as (trials, steps, ...) views of
     # that memory: the kernel then writes whole cache lines in order (see _kernels_numba._write).
-    out = dict(**_histories(dict(xs=(n_steps + 1, n, N), pd=(n_steps + 1, n, N), ys=(n_steps, m, N), nis=(n_steps, N))),
+    rows = -(-N // 8) * 8  # a row of each history: the trials, padded to whole cache lines
+    out = dict(**_histories(dict(xs=(n_steps + 1, n, rows), pd=(n_steps + 1, n, rows), ys=(n_steps, m, rows),
+                                 nis=(n_steps, rows))),
                updated=np.empty((n_steps, N), dtype=np.bool_), nees=np.empty((N, n_steps + 1) if truth is not None else (0, 0)),
                cross=np.zeros(N, dtype=np.int64), x_end=np.empty((N, n)), P_end=np.empty((N, n, n)),
                y_end=np.empty((N, m)), S_end=np.empty((N, m, m)), nis_end=np.empty(N))
     flat = [a.reshape(-1) if name in ("xs", "pd", "ys", "nis", "updated") else a for name, a in out.items()]
     bad = _call(module.run_ekf, module.Kernel(source), slot, source.layout.size, model == "bias", n_steps,
                 _frozen(kf.x), _frozen(kf.P), _frozen(z.reshape(-1)), _frozen(fields), _frozen(prm),
-                _frozen((truth if truth is not None else np.zeros(0)).reshape(-1)), roll, *flat)
+                _frozen((truth if truth is not None else np.zeros(0)).reshape(-1)), roll, rows, *flat)
     if bad:
         return None
     kf.x, kf.P, kf.y, kf.S, kf.nis = out["x_end"], out["P_end"], out["y_end"], out["S_end"], out["nis_end"]
-    xs, pd, ys = (np.moveaxis(out[name], -1, 0) for name in ("xs", "pd", "ys"))
-    return FilterHistory(x=xs, P_diag=pd, y=ys, nis=out["nis"].T, updated=out["updated"].T,
+    xs, pd, ys = (np.moveaxis(out[name][..., :N], -1, 0) for name in ("xs", "pd", "ys"))
+    return FilterHistory(x=xs, P_diag=pd, y=ys, nis=out["nis"][:, :N].T, updated=out["updated"].T,
                          nees=out["nees"] if truth is not None else None,
                          roll_crossings=out["cross"] if kf.roll_index is not None else None)
 

@@ -321,46 +321,85 @@ def _roll_sides(w, slot, roll, side, cross, t0, nc, count):
         side[t] = now
 
 
-@intrinsic
-def _stream(typingctx, arr, index, value):
-    """arr[index] = value as a non-temporal store (past the caches: the history is written once)."""
+#: Values of one vector store of the history (32 bytes); the history's rows start on multiples
+#: of it (``_kernels.HISTORY_ALIGN``), and so does every chunk (CHUNK is a multiple of it).
+LANES = 4
+
+
+def _vector_store(gapped: bool):
+    """Codegen of dst[i:i + LANES] = src[a:a + LANES] as one aligned non-temporal store, with NaN
+    where src[g + j] != 0 (a gap) if ``gapped``. Non-temporal: past the caches, so that a line
+    of the history is not first read from memory (it is written once, and is far larger than
+    the caches). A scalar store marked so is not one on x86 (no such instruction for a double),
+    which is why the store is a vector, and aligned: a misaligned one would fault."""
     def codegen(context, builder, signature, args):
-        data = context.make_array(signature.args[0])(context, builder, value=args[0]).data
-        store = builder.store(args[2], builder.gep(data, [args[1]], inbounds=True))
+        vector = ir.VectorType(ir.DoubleType(), LANES)
+        dst = context.make_array(signature.args[0])(context, builder, value=args[0]).data
+        src = context.make_array(signature.args[2])(context, builder, value=args[2]).data
+
+        def load(index):
+            return builder.load(builder.bitcast(builder.gep(src, [index], inbounds=True), vector.as_pointer()), align=8)
+        value = load(args[3])
+        if gapped:
+            nan = ir.Constant(vector, [float("nan")] * LANES)
+            gap = builder.fcmp_unordered("!=", load(args[4]), ir.Constant(vector, [0.0] * LANES))
+            value = builder.select(gap, nan, value)
+        target = builder.bitcast(builder.gep(dst, [args[1]], inbounds=True), vector.as_pointer())
+        store = builder.store(value, target, align=8 * LANES)
         store.set_metadata("nontemporal", builder.module.add_metadata([ir.Constant(ir.IntType(32), 1)]))
         return context.get_dummy_value()
-    return types.none(arr, index, value), codegen
+    return codegen
 
+
+@intrinsic
+def _stream(typingctx, dst, index, src, at):
+    """dst[index:index + LANES] = src[at:at + LANES], stored past the caches (dst[index] on a
+    32-byte boundary)."""
+    return types.none(dst, index, src, at), _vector_store(False)
+
+
+@intrinsic
+def _stream_gapped(typingctx, dst, index, src, at, gap):
+    """As :func:`_stream`, with NaN where src[gap + j] != 0."""
+    return types.none(dst, index, src, at, gap), _vector_store(True)
+
+
+@intrinsic
+def _fence(typingctx):
+    """Order the non-temporal stores before whatever follows (they are weakly ordered)."""
+    def codegen(context, builder, signature, args):
+        builder.fence("seq_cst")
+        return context.get_dummy_value()
+    return types.none(), codegen
 
 
 @njit(**_OPTIONS)
-def _write(w, slot, n, m, N, nc, t0, k, xs, pd, ys, nis, updated):
+def _write(w, slot, n, m, N, row_stride, nc, t0, k, xs, pd, ys, nis, updated):
     """The state after step k (x, diag P) and, for k >= 1, its innovation and NIS (NaN on a
     gap) and whether it was updated, into the flat histories laid out trials innermost,
-    (steps + 1, n, trials), (steps, m, trials) and (steps, trials): each slot's values for the
-    chunk are consecutive there, so the writes are whole cache lines (the arrays start on a
-    line, ``_kernels._history_block``), stored past the caches: the history is written once and is
-    far larger than they are."""
+    (steps + 1, n, rows), (steps, m, rows) and (steps, rows), ``row_stride`` = rows >= trials
+    a multiple of LANES (the padding is not part of the views returned; ``updated`` is
+    (steps, trials)): each slot's values for the chunk are consecutive there, so the writes are
+    whole cache lines, LANES values per store, rounded up into the padding (the workspace's
+    slots have room: STRIDE > CHUNK)."""
     for i in range(n + n):
         at = slot[0] + i if i < n else slot[1] + (i - n) * n - (i - n) * (i - n - 1) // 2
         out = xs if i < n else pd
-        row = (k * n + (i if i < n else i - n)) * N + t0
-        src = w[at * STRIDE:at * STRIDE + nc]
-        for t in range(nc):
-            _stream(out, row + t, src[t])
+        row = (k * n + (i if i < n else i - n)) * row_stride + t0
+        for t in range(0, nc, LANES):
+            _stream(out, row + t, w, at * STRIDE + t)
     if k == 0:
         return
-    gap = w[slot[4] * STRIDE:slot[4] * STRIDE + nc]
+    gap = slot[4] * STRIDE
     done = updated[(k - 1) * N + t0:(k - 1) * N + t0 + nc]
     for t in range(nc):
-        done[t] = gap[t] == 0.0
+        done[t] = w[gap + t] == 0.0
     for r in range(m + 1):
         at = slot[5] + r if r < m else slot[6]
-        src = w[at * STRIDE:at * STRIDE + nc]
-        row = ((k - 1) * m + r) * N + t0 if r < m else (k - 1) * N + t0
+        row = ((k - 1) * m + r) * row_stride + t0 if r < m else (k - 1) * row_stride + t0
         out = ys if r < m else nis
-        for t in range(nc):
-            _stream(out, row + t, np.nan if gap[t] != 0.0 else src[t])
+        for t in range(0, nc, LANES):
+            _stream_gapped(out, row + t, w, at * STRIDE + t, gap + t)
 
 
 @njit(**_OPTIONS)
@@ -385,14 +424,21 @@ SLOTS = ("x", "P", "trig", "z", "skip", "y", "nis", "S", "truth", "nees", "bu", 
 
 
 @njit(**_OPTIONS)
-def run_ekf(kernel, slot, size, with_field, steps, x0, P0, z, fields, prm_array, truth, roll, xs, pd, ys, nis, updated,
-            nees, cross, x_end, P_end, y_end, S_end, nis_end):
+def run_ekf(kernel, slot, size, with_field, steps, x0, P0, z, fields, prm_array, truth, roll, row_stride, xs, pd, ys,
+            nis, updated, nees, cross, x_end, P_end, y_end, S_end, nis_end):
     """Run the EKF of ``kernel`` over every trial (see ``magcal_lite._kernels.run_ekf``);
     returns True if the run met a state the reference refuses (the results are then void).
     ``z`` and ``truth`` are flat views of their C-ordered (trials, steps, ...) arrays; ``xs``,
-    ``pd``, ``ys`` and ``nis`` of the histories laid out trials innermost (see :func:`_write`)."""
+    ``pd``, ``ys`` and ``nis`` of the histories laid out trials innermost, ``row_stride`` values
+    a row, starting on 32-byte boundaries (see :func:`_write`)."""
     N, n = x0.shape
     m = y_end.shape[1]
+    if (row_stride % LANES or row_stride < N or xs.size != (steps + 1) * n * row_stride or pd.size != xs.size
+            or ys.size != steps * m * row_stride or nis.size != steps * row_stride):
+        raise ValueError("the histories must be (steps + 1, n, rows), (steps, m, rows) and (steps, rows) with "
+                         "rows >= trials a multiple of 4")
+    if (xs.ctypes.data | pd.ctypes.data | ys.ctypes.data | nis.ctypes.data) % (8 * LANES):
+        raise ValueError("the histories must start on 32-byte boundaries")
     w = np.zeros(size * STRIDE)
     zb = np.empty(BLOCK * m * CHUNK)
     side = np.zeros(CHUNK, dtype=np.bool_)
@@ -402,7 +448,7 @@ def run_ekf(kernel, slot, size, with_field, steps, x0, P0, z, fields, prm_array,
     for t0 in range(0, N, CHUNK):
         nc = min(CHUNK, N - t0)
         _load(w, slot, x0, P0, t0, nc)
-        _write(w, slot, n, m, N, nc, t0, 0, xs, pd, ys, nis, updated)
+        _write(w, slot, n, m, N, row_stride, nc, t0, 0, xs, pd, ys, nis, updated)
         for k in range(steps + 1):
             if with_truth:
                 for i in range(n):
@@ -428,8 +474,9 @@ def run_ekf(kernel, slot, size, with_field, steps, x0, P0, z, fields, prm_array,
                 bad = _trig(w, slot, True, nc) or bad
             for t in range(nc):
                 _update(w, t, prm, field, kernel)
-            _write(w, slot, n, m, N, nc, t0, k + 1, xs, pd, ys, nis, updated)
+            _write(w, slot, n, m, N, row_stride, nc, t0, k + 1, xs, pd, ys, nis, updated)
         _final(w, slot, n, m, t0, nc, x_end, P_end, y_end, S_end, nis_end)
+    _fence()
     return bad
 
 

@@ -432,3 +432,30 @@ def test_a_history_s_memory_is_reused_only_once_nothing_refers_to_it(trials):
     fourth = run()
     np.testing.assert_array_equal(fourth.x, expected)
     assert not np.shares_memory(fourth.P_diag, second.P_diag)
+
+
+@pytest.mark.parametrize("n_trials", [1, 3, 5, 67])
+def test_trial_counts_off_the_store_width_equal_the_reference(trials, n_trials):
+    """The history is stored four values at a time into rows padded to whole cache lines: a
+    chunk's last trials (1, 3, 5 or 67 = 64 + 3 of them, with gaps) come out as the reference's,
+    and the padding is not part of the history returned."""
+    z = trials.measurements[:n_trials, 1:120].copy()
+    z[-1, 7] = np.nan
+    (a, ka), (b, kb) = run_both(lambda: ekf.thesis_filter(THESIS, n_trials=n_trials), z, truth=trials.states[:n_trials, :120])
+    assert_same_history(a, b)
+    assert_same_filter(ka, kb)
+    assert a.x.shape == (n_trials, 120, 6) and a.nis.shape == (n_trials, 119)
+
+
+def test_histories_off_the_store_boundary_are_refused_not_written(trials, monkeypatch):
+    """The kernel's stores need each history to start on a 32-byte boundary (a misaligned one
+    would fault): memory that does not is refused with an error, before anything is written."""
+    make = kernels._histories
+
+    def shifted(shapes):
+        out = make({name: (shape[0] + 1,) + shape[1:] for name, shape in shapes.items()})
+        return {name: a.reshape(-1)[1:1 + int(np.prod(shapes[name]))].reshape(shapes[name]) for name, a in out.items()}
+
+    monkeypatch.setattr(kernels, "_histories", shifted)
+    with pytest.raises(ValueError, match="32-byte boundaries"):
+        ekf.run_filter(ekf.thesis_filter(THESIS, n_trials=4), trials.measurements[:4, 1:10], backend="numba")
