@@ -7,7 +7,7 @@ one process and one sitting so that the ratios compare like with like:
    ``--trials`` trials x 3 methods x 600 steps, each method's time per sample, the estimators'
    sd / CRLB, Table 5.1's time (the ratios to filterpy are ``ekf.py``'s and ``kalman.py``'s, each
    measured within its own run);
-2. the other chapters' benchmark scripts (``ann.py``, ``lsq.py``, ``kalman.py``, ``ekf.py``,
+2. the other chapters' benchmark scripts (``ann.py``, ``lsq.py``, ``kalman.py``, ``ekf.py``, ``stores.py``,
    ``ukf.py``), each in a fresh interpreter, their output passed through;
 3. a clean strict book build (``make book``), and with ``--with-tests`` a full ``make test``.
 
@@ -25,7 +25,7 @@ import time
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 #: The other benchmark scripts; each takes ``--runs N``.
-SCRIPTS = ("ann.py", "lsq.py", "kalman.py", "ekf.py", "ukf.py")
+SCRIPTS = ("ann.py", "lsq.py", "kalman.py", "ekf.py", "stores.py", "ukf.py")
 
 
 def wall_times(command: list[str], runs: int) -> list[float]:
