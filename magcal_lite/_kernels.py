@@ -329,7 +329,9 @@ def run_linear(model: Any, x: NDArray[np.float64], P: NDArray[np.float64], z: ND
     out = dict(x=np.empty((trials, steps, n)), P=np.empty((trials, steps, n, n)), x_prior=np.empty((trials, steps, n)),
                P_prior=np.empty((trials, steps, n, n)), y=np.empty((trials, steps, m)), S=np.empty((trials, steps, m, m)),
                nis=np.empty((trials, steps)))
-    _call(module.run_linear, module.Kernel(source), slot, source.layout.size, _frozen(x), _frozen(np.broadcast_to(P, (trials, n, n))),
+    from magcal_lite import _kernels_linear
+
+    _call(_kernels_linear.run_linear, module.Kernel(source), slot, source.layout.size, _frozen(x), _frozen(np.broadcast_to(P, (trials, n, n))),
           _frozen(z.reshape(-1)), bu, _frozen(prm), out["x"], out["P"], out["x_prior"], out["P_prior"], out["y"], out["S"], out["nis"])
     return FilterRun(updated=~skip, **out)
 

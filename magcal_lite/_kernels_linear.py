@@ -1,17 +1,25 @@
-"""The compiled kernel of ``kalman.run_filter_batch`` when the trials share P0 and their gaps
-(numba; imported only when numba is). Used through ``magcal_lite._kernels``.
+"""The compiled kernels of ``kalman.run_filter_batch`` (numba; imported only when numba is).
+Used through ``magcal_lite._kernels``.
 
-The covariance recursion never looks at the measurements, so P, S and K are computed once per
-step, as in the NumPy path; the states of all trials are then updated in loops over the trials,
-which numba vectorises. Cached on disk as the drivers of ``magcal_lite._kernels_numba`` are.
+When the trials share P0 and their gaps (:func:`run_linear_shared`), the covariance recursion
+never looks at the measurements, so P, S and K are computed once per step, as in the NumPy path;
+the states of all trials are then updated in loops over the trials, which numba vectorises.
+Otherwise every trial has its own covariance (:func:`run_linear`), and the model's written-out
+steps run in the chunked workspace of ``magcal_lite._kernels_numba``. Cached on disk as the
+drivers there are.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
-from magcal_lite._kernels_numba import _OPTIONS
+from magcal_lite._kernels_numba import _OPTIONS, CHUNK, STRIDE, _load, _packed, _parameters, _step, _update
+
+# numba's cache of run_linear follows this file only: after an edit of the helpers it calls (in
+# _kernels_numba.py) delete __pycache__/_kernels_linear.* so that it is compiled again.
 
 
 @njit(**_OPTIONS)
@@ -155,3 +163,62 @@ def run_linear_shared(F, H, Q, R, x0, P0, z, bu, skip, xs, xps, ys, nis, Ps, Pps
             for t in range(trials):
                 x[i, t] = xm[i, t]
                 xs[k, t, i] = xm[i, t]
+
+
+@njit(**_OPTIONS)
+def _measurements(w, slot, z, m, per, k, t0, nc):
+    """Measurements of step k into their slots; a row with NaN is a gap (skip = 1, z = 0).
+    ``z`` is the flat (trials, steps, m) array, ``per`` = steps * m its trial stride; each
+    trial's row is read at once (one page), trial after trial."""
+    gap = slot[4] * STRIDE
+    for t in range(nc):
+        row = (t0 + t) * per + k * m
+        skip = False
+        for r in range(m):
+            skip = skip or math.isnan(z[row + r])
+        w[gap + t] = 1.0 if skip else 0.0
+        for r in range(m):
+            w[(slot[3] + r) * STRIDE + t] = 0.0 if skip else z[row + r]
+
+
+@njit(**_OPTIONS)
+def _unpack(w, block, n, t, out):
+    """The symmetric matrix of a packed workspace block, for trial t, into ``out`` (n, n)."""
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = w[(block + _packed(i, j, n)) * STRIDE + t]
+
+
+@njit(**_OPTIONS)
+def run_linear(kernel, slot, size, x0, P0, z, bu, prm_array, xs, Ps, xps, Pps, ys, Ss, nis):
+    """Run the linear filter of ``kernel``, every trial with its own covariance
+    (``kalman.run_filter_batch`` when the trials' P0 or gaps differ); ``z`` is flat."""
+    N, n = x0.shape
+    steps, m = xs.shape[1], ys.shape[2]
+    w = np.zeros(size * STRIDE)
+    prm = _parameters(prm_array, kernel)
+    field = (0.0, 0.0, 0.0)
+    for t0 in range(0, N, CHUNK):
+        nc = min(CHUNK, N - t0)
+        _load(w, slot, x0, P0, t0, nc)
+        for k in range(steps):
+            _measurements(w, slot, z, m, steps * m, k, t0, nc)
+            for t in range(nc):
+                for i in range(n):
+                    w[(slot[10] + i) * STRIDE + t] = bu[t0 + t, k, i] if bu.shape[0] > 0 else 0.0
+            for t in range(nc):
+                _step(w, t, prm, field, kernel)
+            for t in range(nc):
+                _update(w, t, prm, field, kernel)
+            for t in range(nc):
+                g = t0 + t
+                gap = w[slot[4] * STRIDE + t] != 0.0
+                for i in range(n):
+                    xs[g, k, i] = w[(slot[0] + i) * STRIDE + t]
+                    xps[g, k, i] = w[(slot[11] + i) * STRIDE + t]
+                _unpack(w, slot[1], n, t, Ps[g, k])
+                _unpack(w, slot[12], n, t, Pps[g, k])
+                _unpack(w, slot[7], m, t, Ss[g, k])
+                for r in range(m):
+                    ys[g, k, r] = np.nan if gap else w[(slot[5] + r) * STRIDE + t]
+                nis[g, k] = np.nan if gap else w[slot[6] * STRIDE + t]
