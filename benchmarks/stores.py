@@ -23,22 +23,20 @@ from magcal_lite._kernels_numba import CHUNK, LANES, _stream
 TRIALS, STEPS, N_SLOT, ROWS = 1000, 600, 6, 1000         # ROWS: a multiple of 8, as the kernel's
 
 
-@njit(boundscheck=False)
-def plain(src, xs, pd, ys, nis):
-    for t0 in range(0, TRIALS, CHUNK):
-        nc = min(CHUNK, TRIALS - t0)
-        for k in range(STEPS):
-            for i in range(N_SLOT):
-                row = (k * N_SLOT + i) * ROWS + t0
-                for out in (xs, pd, ys):
-                    for t in range(nc):
-                        out[row + t] = src[i * CHUNK + t]
-            for t in range(nc):
-                nis[k * ROWS + t0 + t] = src[t]
+@njit(inline="always")
+def _plain_store(out, at, src, start):
+    for j in range(LANES):
+        out[at + j] = src[start + j]
+
+
+@njit(inline="always")
+def _streamed_store(out, at, src, start):
+    _stream(out, at, src, start)
 
 
 @njit(boundscheck=False)
-def streamed(src, xs, pd, ys, nis):
+def _pattern(store, src, xs, pd, ys, nis):
+    """The driver's writes of one run, LANES values per ``store``."""
     for t0 in range(0, TRIALS, CHUNK):
         nc = min(CHUNK, TRIALS - t0)
         for k in range(STEPS):
@@ -46,9 +44,17 @@ def streamed(src, xs, pd, ys, nis):
                 row = (k * N_SLOT + i) * ROWS + t0
                 for out in (xs, pd, ys):
                     for t in range(0, nc, LANES):
-                        _stream(out, row + t, src, i * CHUNK + t)
+                        store(out, row + t, src, i * CHUNK + t)
             for t in range(0, nc, LANES):
-                _stream(nis, k * ROWS + t0 + t, src, t)
+                store(nis, k * ROWS + t0 + t, src, t)
+
+
+def plain(src, *histories):
+    _pattern(_plain_store, src, *histories)
+
+
+def streamed(src, *histories):
+    _pattern(_streamed_store, src, *histories)
 
 
 @njit(boundscheck=False)
