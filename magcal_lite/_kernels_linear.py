@@ -18,8 +18,8 @@ from numba import njit
 
 from magcal_lite._kernels_numba import _OPTIONS, CHUNK, STRIDE, _load, _packed, _parameters, _step, _update
 
-# numba's cache of run_linear follows this file only: after an edit of the helpers it calls (in
-# _kernels_numba.py) delete __pycache__/_kernels_linear.* so that it is compiled again.
+# numba's cache of run_linear follows this file only; an edit of the helpers it calls (in
+# _kernels_numba.py) changes the type of its kernel argument, which compiles it again.
 
 
 @njit(**_OPTIONS)

@@ -12,7 +12,9 @@ in numba's user cache.
 from __future__ import annotations
 
 import ast
+import hashlib
 import math
+import pathlib
 
 import numpy as np
 from llvmlite import ir
@@ -58,12 +60,19 @@ class Kernel:
         self.key = source.key
 
 
+#: This file's digest, part of every kernel's numba type. numba's cache of a driver follows only
+#: the file that defines it, and the drivers of ``_kernels_linear`` call the helpers of this one:
+#: with the digest in their argument's type, an edit here compiles them again too.
+_HELPERS = hashlib.sha1(pathlib.Path(__file__).read_bytes()).hexdigest()[:16]
+
+
 class KernelType(types.Type):
-    """The numba type of a :class:`Kernel`; two kernels have the same type if their keys agree."""
+    """The numba type of a :class:`Kernel`; two kernels have the same type if their keys agree
+    (and this file, their helpers, is the same)."""
 
     def __init__(self, key: str) -> None:
         self.source_key = key
-        super().__init__(name=f"FilterKernel({key})")
+        super().__init__(name=f"FilterKernel({key}, helpers {_HELPERS})")
 
 
 @typeof_impl.register(Kernel)

@@ -7,6 +7,8 @@ has NaN. Runs are the thesis's 600 steps; EKF1 over 1000 trials.
 
 import json
 import os
+import pathlib
+import shutil
 import subprocess
 import sys
 
@@ -459,3 +461,35 @@ def test_histories_off_the_store_boundary_are_refused_not_written(trials, monkey
     monkeypatch.setattr(kernels, "_histories", shifted)
     with pytest.raises(ValueError, match="32-byte boundaries"):
         ekf.run_filter(ekf.thesis_filter(THESIS, n_trials=4), trials.measurements[:4, 1:10], backend="numba")
+
+
+PER_TRIAL_LINEAR = """import numpy as np
+from magcal_lite import kalman
+P0 = np.stack([np.eye(2) * (1 + t) for t in range(3)])
+run = kalman.run_filter_batch(F=np.eye(2), H=np.eye(2), Q=np.eye(2), R=np.eye(2), x0=np.zeros(2), P0=P0,
+                              zs=np.ones((3, 4, 2)), backend="numba")
+print(repr(float(run.x[0, 0, 0])))
+"""
+
+
+def test_an_edit_of_the_shared_helpers_compiles_the_other_files_drivers_again(tmp_path):
+    """numba's cache of a driver follows only the file that defines it: the per-trial linear
+    driver (in _kernels_linear.py) must not keep running the old code of the helpers it calls
+    (_kernels_numba.py) after they change. A copy of the package, one cache, an edit of _load."""
+    package = tmp_path / "pkg" / "magcal_lite"
+    shutil.copytree(pathlib.Path(magcal_lite.__file__).parent, package, ignore=shutil.ignore_patterns("__pycache__"))
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), PYTHONPATH=str(package.parent))
+
+    def x00() -> float:
+        out = subprocess.run([sys.executable, "-c", PER_TRIAL_LINEAR], env=env, capture_output=True, text=True,
+                             check=True, cwd=tmp_path)
+        return float(out.stdout)
+
+    before = x00()
+    helpers = package / "_kernels_numba.py"
+    text = helpers.read_text()
+    line = "= x0[t0 + t, i]\n"
+    assert text.count(line) == 1
+    helpers.write_text(text.replace(line, "= x0[t0 + t, i] + 1.0\n"))
+    after = x00()
+    assert after != before and abs(after - before) > 0.1
