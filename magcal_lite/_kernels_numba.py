@@ -315,7 +315,8 @@ def _roll_sides(w, slot, roll, side, cross, t0, nc, count):
 
 
 #: Values of one vector store of the history (32 bytes); the history's rows start on multiples
-#: of it (``_kernels.HISTORY_ALIGN``), and so does every chunk (CHUNK is a multiple of it).
+#: of it (``_kernels.run_ekf`` pads them to 8 trials, in blocks ``_kernels._history_block``
+#: starts on 64 bytes), and so does every chunk (CHUNK is a multiple of it).
 LANES = 4
 
 
