@@ -345,16 +345,26 @@ def _vector_store(gapped: bool):
     return codegen
 
 
+def _doubles(*arrays) -> bool:
+    """Whether the numba types are all 1-d C-contiguous float64 arrays."""
+    return all(isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C" and a.dtype == types.float64
+               for a in arrays)
+
+
 @intrinsic
 def _stream(typingctx, dst, index, src, at):
     """dst[index:index + LANES] = src[at:at + LANES], stored past the caches (dst[index] on a
-    32-byte boundary)."""
+    32-byte boundary). Only for contiguous float64 arrays: the store ignores strides."""
+    if not _doubles(dst, src):
+        return None
     return types.none(dst, index, src, at), _vector_store(False)
 
 
 @intrinsic
 def _stream_gapped(typingctx, dst, index, src, at, gap):
     """As :func:`_stream`, with NaN where src[gap + j] != 0."""
+    if not _doubles(dst, src):
+        return None
     return types.none(dst, index, src, at, gap), _vector_store(True)
 
 

@@ -493,3 +493,22 @@ def test_an_edit_of_the_shared_helpers_compiles_the_other_files_drivers_again(tm
     helpers.write_text(text.replace(line, "= x0[t0 + t, i] + 1.0\n"))
     after = x00()
     assert after != before and abs(after - before) > 0.1
+
+
+def test_the_history_store_refuses_arrays_it_would_write_past():
+    """The vector store writes four consecutive doubles: a strided view or another dtype is
+    refused when the caller is compiled, rather than written beside its elements."""
+    from numba import njit
+    from numba.core.errors import TypingError
+
+    from magcal_lite._kernels_numba import _stream
+
+    @njit
+    def store(dst, src):
+        _stream(dst, 0, src, 0)
+
+    src, raw = np.arange(4.0), np.zeros(24)
+    line = raw[(-raw.ctypes.data % 64) // 8:][:16]         # on a cache line: no fault either way
+    for dst in (line[::2], line.view(np.float32)[:8]):
+        with pytest.raises(TypingError):
+            store(dst, src)
