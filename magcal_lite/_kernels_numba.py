@@ -12,7 +12,9 @@ in numba's user cache.
 from __future__ import annotations
 
 import ast
+import hashlib
 import math
+import pathlib
 
 import numpy as np
 from llvmlite import ir
@@ -58,12 +60,19 @@ class Kernel:
         self.key = source.key
 
 
+#: This file's digest, part of every kernel's numba type. numba's cache of a driver follows only
+#: the file that defines it, and the drivers of ``_kernels_linear`` call the helpers of this one:
+#: with the digest in their argument's type, an edit here compiles them again too.
+_HELPERS = hashlib.sha1(pathlib.Path(__file__).read_bytes()).hexdigest()[:16]
+
+
 class KernelType(types.Type):
-    """The numba type of a :class:`Kernel`; two kernels have the same type if their keys agree."""
+    """The numba type of a :class:`Kernel`; two kernels have the same type if their keys agree
+    (and this file, their helpers, is the same)."""
 
     def __init__(self, key: str) -> None:
         self.source_key = key
-        super().__init__(name=f"FilterKernel({key})")
+        super().__init__(name=f"FilterKernel({key}, helpers {_HELPERS})")
 
 
 @typeof_impl.register(Kernel)
@@ -306,7 +315,8 @@ def _roll_sides(w, slot, roll, side, cross, t0, nc, count):
 
 
 #: Values of one vector store of the history (32 bytes); the history's rows start on multiples
-#: of it (``_kernels.HISTORY_ALIGN``), and so does every chunk (CHUNK is a multiple of it).
+#: of it (``_kernels.run_ekf`` pads them to 8 trials, in blocks ``_kernels._history_block``
+#: starts on 64 bytes), and so does every chunk (CHUNK is a multiple of it).
 LANES = 4
 
 
@@ -335,16 +345,26 @@ def _vector_store(gapped: bool):
     return codegen
 
 
+def _doubles(*arrays) -> bool:
+    """Whether the numba types are all 1-d C-contiguous float64 arrays."""
+    return all(isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C" and a.dtype == types.float64
+               for a in arrays)
+
+
 @intrinsic
 def _stream(typingctx, dst, index, src, at):
     """dst[index:index + LANES] = src[at:at + LANES], stored past the caches (dst[index] on a
-    32-byte boundary)."""
+    32-byte boundary). Only for contiguous float64 arrays: the store ignores strides."""
+    if not _doubles(dst, src):
+        return None
     return types.none(dst, index, src, at), _vector_store(False)
 
 
 @intrinsic
 def _stream_gapped(typingctx, dst, index, src, at, gap):
     """As :func:`_stream`, with NaN where src[gap + j] != 0."""
+    if not _doubles(dst, src):
+        return None
     return types.none(dst, index, src, at, gap), _vector_store(True)
 
 
