@@ -324,8 +324,9 @@ def _vector_store(gapped: bool):
     """Codegen of dst[i:i + LANES] = src[a:a + LANES] as one aligned non-temporal store, with NaN
     where src[g + j] != 0 (a gap) if ``gapped``. Non-temporal: past the caches, so that a line
     of the history is not first read from memory (it is written once, and is far larger than
-    the caches). A scalar store marked so is not one on x86 (no such instruction for a double),
-    which is why the store is a vector, and aligned: a misaligned one would fault."""
+    the caches). One double marked so compiles to a plain store on x86 (MOVNTI takes an integer
+    register, and only AMD's SSE4a has MOVNTSD), which is why the store is a vector, and aligned:
+    a misaligned one would fault."""
     def codegen(context, builder, signature, args):
         vector = ir.VectorType(ir.DoubleType(), LANES)
         dst = context.make_array(signature.args[0])(context, builder, value=args[0]).data
@@ -384,8 +385,8 @@ def _write(w, slot, n, m, N, row_stride, nc, t0, k, xs, pd, ys, nis, updated):
     (steps + 1, n, rows), (steps, m, rows) and (steps, rows), ``row_stride`` = rows >= trials
     a multiple of LANES (the padding is not part of the views returned; ``updated`` is
     (steps, trials)): each slot's values for the chunk are consecutive there, so the writes are
-    whole cache lines, LANES values per store, rounded up into the padding (the workspace's
-    slots have room: STRIDE > CHUNK)."""
+    whole cache lines, LANES values per store, rounded up into the padding (a chunk's last store
+    reads no further than CHUNK values into its slot: CHUNK is a multiple of LANES)."""
     for i in range(n + n):
         at = slot[0] + i if i < n else slot[1] + (i - n) * n - (i - n) * (i - n - 1) // 2
         out = xs if i < n else pd
@@ -437,10 +438,10 @@ def run_ekf(kernel, slot, size, with_field, steps, x0, P0, z, fields, prm_array,
     a row, starting on 32-byte boundaries (see :func:`_write`)."""
     N, n = x0.shape
     m = y_end.shape[1]
-    if (row_stride % LANES or row_stride < N or xs.size != (steps + 1) * n * row_stride or pd.size != xs.size
+    if (CHUNK % LANES or row_stride % LANES or row_stride < N or xs.size != (steps + 1) * n * row_stride or pd.size != xs.size
             or ys.size != steps * m * row_stride or nis.size != steps * row_stride):
         raise ValueError("the histories must be (steps + 1, n, rows), (steps, m, rows) and (steps, rows) with "
-                         "rows >= trials a multiple of 4")
+                         "rows >= trials a multiple of 4 (and CHUNK a multiple of 4)")
     if (xs.ctypes.data | pd.ctypes.data | ys.ctypes.data | nis.ctypes.data) % (8 * LANES):
         raise ValueError("the histories must start on 32-byte boundaries")
     w = np.zeros(size * STRIDE)
