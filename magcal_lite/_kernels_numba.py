@@ -17,6 +17,7 @@ import math
 import pathlib
 
 import numpy as np
+import llvmlite.binding as _llvm
 from llvmlite import ir
 from numba import njit, types
 from numba.core.datamodel import models
@@ -371,9 +372,16 @@ def _stream_gapped(typingctx, dst, index, src, at, gap):
 
 @intrinsic
 def _fence(typingctx):
-    """Order the non-temporal stores before whatever follows (they are weakly ordered)."""
+    """Order the non-temporal stores before whatever follows (they are weakly ordered): x86's
+    SFENCE, which both vendors document for this, and elsewhere LLVM's sequentially consistent
+    fence (on x86 that would be a locked instruction, which Intel documents as a fence of
+    non-temporal stores and AMD does not)."""
     def codegen(context, builder, signature, args):
-        builder.fence("seq_cst")
+        if _llvm.get_process_triple().startswith(("x86_64", "i386", "i686")):
+            sfence = builder.module.declare_intrinsic("llvm.x86.sse.sfence", fnty=ir.FunctionType(ir.VoidType(), []))
+            builder.call(sfence, [])
+        else:
+            builder.fence("seq_cst")
         return context.get_dummy_value()
     return types.none(), codegen
 
