@@ -3,10 +3,10 @@
 Used through ``magcal_lite._kernels``. Each driver runs chunks of ``CHUNK`` trials through all
 steps: a pass reads the measurements (``BLOCK`` steps at a time) and evaluates the sines and
 cosines, a vectorised pass runs the model's straight-line step (``_kernel_source.StepSource``)
-for every trial of the chunk, and a vectorised pass writes the EKF's history, which is laid out
-with the trials innermost (``_write``) and returned as (trials, steps, ...) views. A driver is compiled once per model structure (its
-``key``, a string literal) and cached on disk beside this module, or, where that is read-only,
-in numba's user cache.
+for every trial of the chunk, and a vectorised pass writes the EKF's history past the caches,
+laid out with the trials innermost (``_write``) and returned as (trials, steps, ...) views. A
+driver is compiled once per model structure (its ``key``, a string literal) and cached on disk
+beside this module, or, where that is read-only, in numba's user cache.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import hashlib
 import math
 import pathlib
 
-import numpy as np
 import llvmlite.binding as _llvm
+import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.core.datamodel import models
