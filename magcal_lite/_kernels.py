@@ -305,14 +305,14 @@ def run_linear(model: Any, x: NDArray[np.float64], P: NDArray[np.float64], z: ND
     module = _driver(backend, shared or max(n, m) <= 9, "linear model (more than 9 states or measurements)")
     if module is None:
         return None
+    from magcal_lite import _kernels_linear
+
     bu = _frozen(Bu if Bu is not None else np.zeros((0, 0, 0)))
     z = _frozen(z)
     if shared:
         xs, xps = np.empty((steps, trials, n)), np.empty((steps, trials, n))
         ys, nis = np.full((steps, trials, m), np.nan), np.full((steps, trials), np.nan)
         Ps, Pps, Ss = np.empty((steps, n, n)), np.empty((steps, n, n)), np.empty((steps, m, m))
-        from magcal_lite import _kernels_linear
-
         _call(_kernels_linear.run_linear_shared, *map(_frozen, (F, H, Q, R, x, P)), z, bu, _frozen(skip[0]),
               xs, xps, ys, nis, Ps, Pps, Ss)
         xs, xps, ys, nis = (np.swapaxes(a, 0, 1) for a in (xs, xps, ys, nis))
@@ -329,8 +329,6 @@ def run_linear(model: Any, x: NDArray[np.float64], P: NDArray[np.float64], z: ND
     out = dict(x=np.empty((trials, steps, n)), P=np.empty((trials, steps, n, n)), x_prior=np.empty((trials, steps, n)),
                P_prior=np.empty((trials, steps, n, n)), y=np.empty((trials, steps, m)), S=np.empty((trials, steps, m, m)),
                nis=np.empty((trials, steps)))
-    from magcal_lite import _kernels_linear
-
     _call(_kernels_linear.run_linear, module.Kernel(source), slot, source.layout.size, _frozen(x), _frozen(np.broadcast_to(P, (trials, n, n))),
           _frozen(z.reshape(-1)), bu, _frozen(prm), out["x"], out["P"], out["x_prior"], out["P_prior"], out["y"], out["S"], out["nis"])
     return FilterRun(updated=~skip, **out)
