@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 import timing
+from magcal_lite._kernels import _histories
 from magcal_lite._kernels_numba import CHUNK, LANES, _stream
 
 TRIALS, STEPS, N_SLOT, ROWS = 1000, 600, 6, 1000         # ROWS: a multiple of 8, as the kernel's
@@ -65,20 +66,15 @@ def sequential(src, xs, pd, ys, nis):
                 out[j + t] = src[t]
 
 
-def _aligned(size: int) -> np.ndarray:
-    """``size`` float64 values starting on a cache line (as the kernel's histories)."""
-    buffer = np.empty(size + 8)
-    start = (-buffer.ctypes.data % 64) // 8
-    return buffer[start:start + size]
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=7, help="interleaved rounds (default 7)")
     args = parser.parse_args()
     print(timing.processor())
     src = np.random.default_rng(0).random(N_SLOT * CHUNK)
-    histories = [_aligned(STEPS * N_SLOT * ROWS) for _ in range(3)] + [_aligned(STEPS * ROWS)]
+    # The kernel's own allocation: views of one block, each starting on a cache line.
+    shapes = dict(xs=(STEPS * N_SLOT * ROWS,), pd=(STEPS * N_SLOT * ROWS,), ys=(STEPS * N_SLOT * ROWS,), nis=(STEPS * ROWS,))
+    histories = list(_histories(shapes).values())
     cases = {f.__name__: (lambda f=f: f(src, *histories)) for f in (plain, streamed, sequential)}
     for run in cases.values():                                 # compile, and map the memory
         run()
